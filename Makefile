@@ -1,0 +1,33 @@
+# The two commands of the README: `make demo` and `make test`. Each sets up .venv first.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN     = $(VENV)/bin
+STAMP   = $(VENV)/.a2r-installed
+
+export NUMBA_CACHE_DIR        ?= $(CURDIR)/.a2r/numba-cache
+export PREFECT_HOME           ?= $(CURDIR)/.a2r/prefect
+export PREFECT_SERVER_ANALYTICS_ENABLED = false
+export MLFLOW_DISABLE_TELEMETRY = true
+export DVC_NO_ANALYTICS       = 1
+
+.PHONY: setup test demo bench clean
+
+setup: $(STAMP)
+
+# Reinstall only when the project or its pins change; a second `make setup` does nothing.
+$(STAMP): pyproject.toml constraints.txt
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[dev]'
+	@touch $(STAMP)
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+demo: setup
+	$(BIN)/a2r demo
+
+bench: setup
+	$(BIN)/python bench/curves.py
+
+clean:
+	rm -rf .a2r .pytest_cache .hypothesis
