@@ -35,6 +35,7 @@ from enum import StrEnum
 import numpy as np
 
 CLAMPED_TOLERANCE = 0.05
+_SPAN_CURVED, _SPAN_LINEAR, _SPAN_STEP, _SPAN_STEPNEXT = range(4)
 
 
 class Tangent(StrEnum):
@@ -96,6 +97,7 @@ class Curve:
     post_infinity: Infinity = Infinity.CONSTANT
     kind: CurveKind = CurveKind.UNITLESS
     _resolved: tuple = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
+    _spans: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         times = [k.time for k in self.keys]
@@ -118,6 +120,37 @@ class Curve:
         """The same curve settings with other keys."""
         return replace(self, keys=tuple(keys))
 
+    def slopes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Resolved in and out slopes at every key, in value units per frame."""
+        return self._handles()[0:2]
+
+    def sample(self, times: np.ndarray | list[float]) -> np.ndarray:
+        """Evaluate at many times at once (vectorised); the workhorse of extraction and metrics."""
+        return _sample(self, np.asarray(times, dtype=float))
+
+    def evaluate(self, time: float) -> float:
+        """Exact value at one time, infinities included."""
+        return float(_sample(self, np.array([time], dtype=float))[0])
+
+    def _span_kinds(self) -> np.ndarray:
+        """Per span (key i to i+1): curved, linear, step or stepnext; cached like the handles."""
+        if self._spans is None:
+            kinds = [
+                _SPAN_STEP if a.out_type is Tangent.STEP
+                else _SPAN_STEPNEXT if a.out_type is Tangent.STEPNEXT
+                else _SPAN_LINEAR if a.out_type is Tangent.LINEAR and b.in_type is Tangent.LINEAR
+                else _SPAN_CURVED
+                for a, b in zip(self.keys[:-1], self.keys[1:])
+            ]
+            object.__setattr__(self, "_spans", np.array(kinds, dtype=np.int8))
+        return self._spans
+
+    def _handles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(in slopes, out slopes, in handle lengths, out handle lengths), computed once per curve."""
+        if self._resolved is None:
+            object.__setattr__(self, "_resolved", resolve_tangents(self))
+        return self._resolved
+
 
 @dataclass(frozen=True, slots=True)
 class Clip:
@@ -139,3 +172,218 @@ class Clip:
         if not starts:
             return (0.0, 0.0)
         return (min(starts), max(ends))
+
+
+# --- tangent resolution -------------------------------------------------------------------------
+
+
+def _sign_no_zero(x: np.ndarray) -> np.ndarray:
+    return np.where(x >= 0, 1.0, -1.0)
+
+
+def _fixed_slope(vector: tuple[float, float] | None) -> float:
+    # A vertical or missing vector gives slope 0, as Maya's Hermite evaluator does for x == 0.
+    if vector is None or vector[0] == 0:
+        return 0.0
+    return vector[1] / vector[0]
+
+
+def _plateau_flat(t: np.ndarray, v: np.ndarray, outside: bool) -> np.ndarray:
+    """Where a plateau side becomes flat (interior keys only; ends are always flat)."""
+    n = len(t)
+    flat = np.ones(n, dtype=bool)
+    if n < 3:
+        return flat
+    tp, tk, tn = t[:-2], t[1:-1], t[2:]
+    py, ny = v[:-2] - v[1:-1], v[2:] - v[1:-1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if not outside:
+            # The in handle of the smooth tangent, relative to the key; flatten if it passes the
+            # previous key, or (when the next side is gentler) passes the next side's slope.
+            cp = (py - ny) * (tk - tp) / (3.0 * (tn - tp))
+            gentler = (-ny / py) < ((tn - tk) / (tk - tp))
+            limit = np.where(gentler, -ny * (tk - tp) / (tn - tk), py)
+        else:
+            cp = (ny - py) * (tn - tk) / (3.0 * (tn - tp))
+            gentler = (-py / ny) < ((tk - tp) / (tn - tk))
+            limit = np.where(gentler, -py * (tn - tk) / (tk - tp), ny)
+    extremum = py * ny >= 0.0
+    passes = ((limit >= 0.0) & (cp > limit)) | ((limit <= 0.0) & (cp < limit))
+    flat[1:-1] = extremum | passes
+    return flat
+
+
+def _auto_slopes(t: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Maya's auto tangent: spline slope limited to 3x the adjacent secants, 0 at ends and extrema."""
+    n = len(t)
+    out = np.zeros(n)
+    if n < 3:
+        return out
+    target = (v[2:] - v[:-2]) / (t[2:] - t[:-2])
+    prev3 = 3.0 * (v[1:-1] - v[:-2]) / (t[1:-1] - t[:-2])
+    next3 = 3.0 * (v[2:] - v[1:-1]) / (t[2:] - t[1:-1])
+    opposite = (_sign_no_zero(prev3) != _sign_no_zero(next3)) | (_sign_no_zero(target) != _sign_no_zero(next3))
+    rising = np.minimum(np.minimum(target, next3), prev3)
+    falling = np.maximum(np.maximum(target, next3), prev3)
+    out[1:-1] = np.where(opposite, 0.0, np.where(next3 >= 0, rising, falling))
+    return out
+
+
+def resolve_tangents(curve: Curve) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Slopes (value/frame) and handle lengths (frames) of every key's in and out side.
+
+    Handle lengths matter only on weighted curves: a fixed side keeps its own vector, every other
+    side gets the length of its span, which puts the Bezier control point at a third of the span
+    (the Hermite-equivalent default).
+    """
+    keys = curve.keys
+    n = len(keys)
+    t = np.array([k.time for k in keys], dtype=float)
+    v = np.array([k.value for k in keys], dtype=float)
+    in_types = [k.in_type for k in keys]
+    out_types = [k.out_type for k in keys]
+
+    if n == 0:
+        empty = np.zeros(0)
+        return empty, empty, empty, empty
+    if n == 1:
+        span_prev = span_next = np.ones(1)
+        secant_prev = secant_next = spline = np.zeros(1)
+    else:
+        gaps = np.diff(t)
+        secants = np.diff(v) / gaps
+        span_prev = np.concatenate([[gaps[0]], gaps])
+        span_next = np.concatenate([gaps, [gaps[-1]]])
+        secant_prev = np.concatenate([[0.0], secants])
+        secant_next = np.concatenate([secants, [0.0]])
+        spline = np.empty(n)
+        spline[0], spline[-1] = secants[0], secants[-1]
+        spline[1:-1] = (v[2:] - v[:-2]) / (t[2:] - t[:-2])
+
+    near = np.zeros(n, dtype=bool)
+    if n > 1:
+        close = np.abs(np.diff(v)) <= CLAMPED_TOLERANCE
+        near[1:] |= close
+        near[:-1] |= close
+    auto = _auto_slopes(t, v)
+
+    def side(types: list[Tangent], secant: np.ndarray, plateau_flat: np.ndarray, fixed: list[float]) -> np.ndarray:
+        by_type = {
+            Tangent.LINEAR: secant,
+            Tangent.SPLINE: spline,
+            Tangent.SLOW: 0.5 * spline,
+            Tangent.FAST: 2.0 * spline,
+            Tangent.CLAMPED: np.where(near, 0.0, spline),
+            Tangent.PLATEAU: np.where(plateau_flat, 0.0, spline),
+            Tangent.AUTO: auto,
+        }
+        slopes = np.zeros(n)
+        for i, kind in enumerate(types):
+            if kind is Tangent.FIXED:
+                slopes[i] = fixed[i]
+            elif kind in by_type:
+                slopes[i] = by_type[kind][i]
+            # flat, step and stepnext sides stay 0
+        return slopes
+
+    in_slope = side(in_types, secant_prev, _plateau_flat(t, v, outside=False), [_fixed_slope(k.in_tangent) for k in keys])
+    out_slope = side(out_types, secant_next, _plateau_flat(t, v, outside=True), [_fixed_slope(k.out_tangent) for k in keys])
+
+    in_len = span_prev.copy()
+    out_len = span_next.copy()
+    for i, k in enumerate(keys):
+        if k.in_type is Tangent.FIXED and k.in_tangent is not None:
+            in_len[i] = k.in_tangent[0]
+        if k.out_type is Tangent.FIXED and k.out_tangent is not None:
+            out_len[i] = k.out_tangent[0]
+    return in_slope, out_slope, in_len, out_len
+
+
+# --- evaluation ---------------------------------------------------------------------------------
+
+
+def _bezier_param(x0: np.ndarray, x1: np.ndarray, x2: np.ndarray, x3: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Solve the Bezier time polynomial for its parameter by bisection (x is monotone: see below)."""
+    lo = np.zeros_like(x)
+    hi = np.ones_like(x)
+    for _ in range(60):  # 2**-60 of a span: far below the 1e-9 we promise
+        mid = 0.5 * (lo + hi)
+        m = 1.0 - mid
+        xm = m * m * m * x0 + 3 * m * m * mid * x1 + 3 * m * mid * mid * x2 + mid * mid * mid * x3
+        below = xm < x
+        lo = np.where(below, mid, lo)
+        hi = np.where(below, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def _segments(curve: Curve, t: np.ndarray) -> np.ndarray:
+    """Values for times inside [first key, last key]."""
+    keys = curve.keys
+    kt = curve.times
+    kv = curve.values
+    in_slope, out_slope, in_len, out_len = curve._handles()
+    n = len(keys)
+    idx = np.clip(np.searchsorted(kt, t, side="right") - 1, 0, n - 2)
+    t0, t1 = kt[idx], kt[idx + 1]
+    v0, v1 = kv[idx], kv[idx + 1]
+    m0, m1 = out_slope[idx], in_slope[idx + 1]
+    h = t1 - t0
+
+    if curve.weighted:
+        # Control points a third of each handle away from its key; their times are clamped into the
+        # span, which keeps the time polynomial monotone so one parameter solves each time.
+        ox, ix = out_len[idx] / 3.0, in_len[idx + 1] / 3.0
+        x1 = np.clip(t0 + ox, t0, t1)
+        x2 = np.clip(t1 - ix, t0, t1)
+        y1 = v0 + m0 * ox
+        y2 = v1 - m1 * ix
+        u = _bezier_param(t0, x1, x2, t1, t)
+        w = 1.0 - u
+        values = w * w * w * v0 + 3 * w * w * u * y1 + 3 * w * u * u * y2 + u * u * u * v1
+    else:
+        s = (t - t0) / h
+        s2, s3 = s * s, s * s * s
+        values = (2 * s3 - 3 * s2 + 1) * v0 + (s3 - 2 * s2 + s) * h * m0 + (-2 * s3 + 3 * s2) * v1 + (s3 - s2) * h * m1
+
+    span_kind = curve._span_kinds()[idx]
+    values = np.where(span_kind == _SPAN_LINEAR, v0 + (t - t0) * (v1 - v0) / h, values)
+    values = np.where(span_kind == _SPAN_STEP, v0, values)
+    values = np.where(span_kind == _SPAN_STEPNEXT, v1, values)
+    # Keys are hit exactly, whatever the span's interpolation.
+    values = np.where(t == t0, v0, values)
+    return np.where(t >= t1, v1, values)
+
+
+def _sample(curve: Curve, t: np.ndarray) -> np.ndarray:
+    keys = curve.keys
+    if not keys:
+        return np.zeros_like(t)
+    if len(keys) == 1:
+        return np.full_like(t, keys[0].value)
+    first, last = keys[0], keys[-1]
+    span = last.time - first.time
+    in_slope, out_slope, _, _ = curve._handles()
+
+    inner = np.clip(t, first.time, last.time)
+    offset = np.zeros_like(t)
+    linear_extra = np.zeros_like(t)
+    for infinity, outside, edge_slope, edge_time in (
+        (curve.pre_infinity, t < first.time, in_slope[0], first.time),
+        (curve.post_infinity, t > last.time, out_slope[-1], last.time),
+    ):
+        if not outside.any() or infinity is Infinity.CONSTANT:
+            continue
+        if infinity is Infinity.LINEAR:
+            linear_extra = np.where(outside, (t - edge_time) * edge_slope, linear_extra)
+            continue
+        cycles = np.floor((t - first.time) / span)
+        phase = (t - first.time) - cycles * span
+        if infinity is Infinity.OSCILLATE:
+            mirrored = np.mod(cycles, 2) == 1
+            local = np.where(mirrored, last.time - phase, first.time + phase)
+        else:
+            local = first.time + phase
+        inner = np.where(outside, local, inner)
+        if infinity is Infinity.CYCLE_RELATIVE:
+            offset = np.where(outside, cycles * (last.value - first.value), offset)
+    return _segments(curve, inner) + offset + linear_extra

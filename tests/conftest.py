@@ -1,0 +1,30 @@
+"""Shared test setup: quiet, self-contained tool state, and the fixtures directory."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import pytest
+
+_STATE = Path(tempfile.mkdtemp(prefix="a2r-tests-"))
+
+# Set at import, before any test module imports MLflow, Prefect, DVC or numba.
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+os.environ.setdefault("DVC_NO_ANALYTICS", "1")
+os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+os.environ.setdefault("PREFECT_HOME", str(_STATE / "prefect"))
+os.environ.setdefault("NUMBA_CACHE_DIR", str(_STATE / "numba-cache"))
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    """Remove the session's tool state (only used where the caller set none)."""
+    shutil.rmtree(_STATE, ignore_errors=True)
+
+
+@pytest.fixture(scope="session")
+def fixtures_dir() -> Path:
+    """The checked-in test fixtures (real Maya files and others)."""
+    return Path(__file__).parent / "fixtures"
