@@ -122,7 +122,7 @@ class Curve:
 
     def slopes(self) -> tuple[np.ndarray, np.ndarray]:
         """Resolved in and out slopes at every key, in value units per frame."""
-        return self._handles()[0:2]
+        return self.tangents()[0:2]
 
     def sample(self, times: np.ndarray | list[float]) -> np.ndarray:
         """Evaluate at many times at once (vectorised); the workhorse of extraction and metrics."""
@@ -145,7 +145,7 @@ class Curve:
             object.__setattr__(self, "_spans", np.array(kinds, dtype=np.int8))
         return self._spans
 
-    def _handles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def tangents(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(in slopes, out slopes, in handle lengths, out handle lengths), computed once per curve."""
         if self._resolved is None:
             object.__setattr__(self, "_resolved", resolve_tangents(self))
@@ -321,7 +321,7 @@ def _segments(curve: Curve, t: np.ndarray) -> np.ndarray:
     keys = curve.keys
     kt = curve.times
     kv = curve.values
-    in_slope, out_slope, in_len, out_len = curve._handles()
+    in_slope, out_slope, in_len, out_len = curve.tangents()
     n = len(keys)
     idx = np.clip(np.searchsorted(kt, t, side="right") - 1, 0, n - 2)
     t0, t1 = kt[idx], kt[idx + 1]
@@ -362,7 +362,7 @@ def _sample(curve: Curve, t: np.ndarray) -> np.ndarray:
         return np.full_like(t, keys[0].value)
     first, last = keys[0], keys[-1]
     span = last.time - first.time
-    in_slope, out_slope, _, _ = curve._handles()
+    in_slope, out_slope, _, _ = curve.tangents()
 
     inner = np.clip(t, first.time, last.time)
     offset = np.zeros_like(t)

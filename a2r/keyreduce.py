@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from a2r.curves import Curve, Key, Tangent
+from a2r.curves import Clip, Curve, Key, Tangent
 
 
 @dataclass(frozen=True)
@@ -178,3 +178,30 @@ def reduce_curve(curve: Curve, config: ReduceConfig = ReduceConfig()) -> Reducti
     frames = np.arange(first, last + 1, dtype=float)
     reduction = reduce_values(curve.sample(frames), float(first), config)
     return replace(reduction, curve=replace(reduction.curve, kind=curve.kind))
+
+
+@dataclass(frozen=True)
+class ClipReductionRow:
+    """What reduction did to one controller's curve."""
+
+    name: str
+    frames: int
+    keys_before: int
+    keys_after: int
+    max_error: float
+
+
+def reduce_clip(clip: Clip, relative_tolerance: float, max_gap: int = ReduceConfig.max_gap) -> tuple[Clip, list[ClipReductionRow]]:
+    """Reduce every curve of a clip; the tolerance is a share of the range of each curve's key values."""
+    curves: dict[str, Curve] = {}
+    rows = []
+    for name, curve in clip.curves.items():
+        if not curve.keys:
+            curves[name] = curve
+            continue
+        values = curve.values
+        scale = max(float(values.max() - values.min()), 1e-12)
+        result = reduce_curve(curve, ReduceConfig(tolerance=relative_tolerance * scale, max_gap=max_gap))
+        curves[name] = result.curve
+        rows.append(ClipReductionRow(name, result.frames, len(curve.keys), result.keys, result.max_error / scale))
+    return Clip(clip.fps, curves, dict(clip.meta)), rows

@@ -1,0 +1,109 @@
+"""The ``a2r`` command line. Each command is a thin shell over the library; errors in input files
+exit with code 2 and one line naming the file, line and problem (no traceback)."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from a2r.curves import Clip
+from a2r.formats import ParseError, read_curves, write_curves
+from a2r.keyreduce import reduce_clip
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="Audio2Rig: audio to keys on your rig's own controllers.")
+console = Console()
+EXIT_BAD_INPUT = 2
+
+
+def _fail(message: str) -> None:
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(EXIT_BAD_INPUT)
+
+
+def _read(path: Path) -> Clip:
+    if not path.is_file():
+        _fail(f"{path}: no such file")
+    try:
+        return read_curves(path)
+    except ParseError as exc:
+        _fail(str(exc))
+    raise AssertionError("unreachable")
+
+
+def curves_summary(clip: Clip) -> dict:
+    """The ``a2r curves --json`` document: counts and frame range per controller."""
+    controllers = [
+        {"name": name, "keys": len(c.keys), "first": c.keys[0].time if c.keys else None, "last": c.keys[-1].time if c.keys else None}
+        for name, c in clip.curves.items()
+    ]
+    return {"fps": clip.fps, "curves": len(clip.curves), "keys": sum(len(c.keys) for c in clip.curves.values()), "controllers": controllers}
+
+
+@app.command()
+def curves(
+    file: Annotated[Path, typer.Argument(help="A .anim, .ma or a2r.keys/1 .json file.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
+) -> None:
+    """List the curves of a file: controllers, key counts, frame range, tangent types."""
+    clip = _read(file)
+    if as_json:
+        typer.echo(json.dumps(curves_summary(clip), indent=1))
+        return
+    table = Table(title=f"{file.name}: {len(clip.curves)} curves at {clip.fps:g} fps")
+    for column in ("controller", "keys", "first", "last", "tangents (in/out)"):
+        table.add_column(column, justify="right" if column in ("keys", "first", "last") else "left")
+    for name, c in clip.curves.items():
+        types = Counter(f"{k.in_type.value}/{k.out_type.value}" for k in c.keys)
+        table.add_row(
+            name,
+            str(len(c.keys)),
+            f"{c.keys[0].time:g}" if c.keys else "-",
+            f"{c.keys[-1].time:g}" if c.keys else "-",
+            ", ".join(f"{t} x{n}" if n > 1 else t for t, n in types.most_common()),
+        )
+    console.print(table)
+
+
+@app.command()
+def convert(
+    source: Annotated[Path, typer.Argument(help="Input curves file (.anim, .ma, .json).")],
+    target: Annotated[Path, typer.Argument(help="Output file; the format follows the extension.")],
+) -> None:
+    """Convert curves between Maya .anim, Maya .ma and a2r.keys/1 JSON."""
+    clip = _read(source)
+    try:
+        write_curves(clip, target)
+    except ParseError as exc:
+        _fail(str(exc))
+    typer.echo(f"wrote {target} ({len(clip.curves)} curves)")
+
+
+@app.command()
+def reduce(
+    source: Annotated[Path, typer.Argument(help="Input curves file.")],
+    target: Annotated[Path, typer.Argument(help="Output file with the reduced keys.")],
+    tolerance: Annotated[float, typer.Option(help="Largest error allowed at any frame, as a share of each curve's value range.")] = 0.001,
+    plot: Annotated[Path | None, typer.Option(help="Also write a PNG of original vs reduced curves.")] = None,
+) -> None:
+    """Bake every curve per frame and reduce it to the fewest keys within the tolerance."""
+    clip = _read(source)
+    reduced, rows = reduce_clip(clip, tolerance)
+    write_curves(reduced, target)
+    table = Table(title=f"key reduction of {source.name} (tolerance {tolerance:g} of range)")
+    for column in ("controller", "frames", "keys before", "keys after", "max error"):
+        table.add_column(column, justify="left" if column == "controller" else "right")
+    for row in rows:
+        table.add_row(row.name, str(row.frames), str(row.keys_before), str(row.keys_after), f"{row.max_error:.2e}")
+    console.print(table)
+    if plot is not None:
+        from a2r.plots import plot_reduction
+
+        plot_reduction(clip, reduced, plot)
+        typer.echo(f"wrote {plot}")
+    typer.echo(f"wrote {target}")

@@ -1,0 +1,34 @@
+"""Pictures people look at instead of tables: curves of one version against another."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only: no display on render nodes or CI
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from a2r.atomic import atomic_path  # noqa: E402
+from a2r.curves import Clip  # noqa: E402
+
+
+def plot_reduction(original: Clip, reduced: Clip, path: str | Path, max_curves: int = 6) -> None:
+    """Original (solid) vs reduced (dashed, dots at keys) for the busiest curves, as a PNG."""
+    names = sorted(original.curves, key=lambda n: -len(original.curves[n].keys))[:max_curves]
+    fig, axes = plt.subplots(len(names), 1, figsize=(10, 1.8 * len(names) + 0.6), sharex=True, squeeze=False)
+    for ax, name in zip(axes[:, 0], names):
+        before, after = original.curves[name], reduced.curves[name]
+        first, last = before.keys[0].time, before.keys[-1].time
+        frames = np.linspace(first, last, max(2, int((last - first) * 4) + 1))
+        ax.plot(frames, before.sample(frames), color="0.2", lw=1.4, label=f"original ({len(before.keys)} keys)")
+        ax.plot(frames, after.sample(frames), color="tab:orange", lw=1.2, ls="--", label=f"reduced ({len(after.keys)} keys)")
+        ax.plot(after.times, after.values, "o", color="tab:orange", ms=3)
+        ax.set_ylabel(name, rotation=0, ha="right", fontsize=8)
+        ax.legend(loc="upper right", fontsize=7, frameon=False)
+    axes[-1, 0].set_xlabel(f"frame ({original.fps:g} fps)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
