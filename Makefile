@@ -9,6 +9,7 @@ export PREFECT_HOME           ?= $(CURDIR)/.a2r/prefect
 export PREFECT_SERVER_ANALYTICS_ENABLED = false
 export MLFLOW_DISABLE_TELEMETRY = true
 export DVC_NO_ANALYTICS       = 1
+export DVC_SITE_CACHE_DIR     ?= $(CURDIR)/.dvc/site-cache
 
 .PHONY: setup test demo bench clean
 

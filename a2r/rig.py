@@ -11,6 +11,7 @@ controller``.
 from __future__ import annotations
 
 import difflib
+import re
 import types
 import typing
 from fnmatch import fnmatchcase
@@ -18,14 +19,30 @@ from pathlib import Path
 from typing import Annotated, NamedTuple, Self
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationError, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StringConstraints, ValidationError, model_validator
 
 __all__ = ["Character", "Controller", "Region", "RegistryError", "Issue", "load_character", "load_registry"]
 
-Name = Annotated[str, StringConstraints(pattern=r"^[a-z][a-z0-9_]*$")]
-"""Character, region and emotion names: lower case, digits, underscores (they end up in file names)."""
+_NAME = re.compile(r"[a-z][a-z0-9_]*")
+_CONTROLLER = re.compile(r"[A-Za-z_][\w:]*\.[A-Za-z_]\w*")
 
-ControllerName = Annotated[str, StringConstraints(pattern=r"^[A-Za-z_][\w:]*\.[A-Za-z_]\w*$")]
+
+def _check_name(value: str) -> str:
+    if not _NAME.fullmatch(value):
+        raise ValueError(f"{value!r} is not a valid name: lower case letters, digits and '_', starting with a letter")
+    return value
+
+
+def _check_controller_name(value: str) -> str:
+    if not _CONTROLLER.fullmatch(value):
+        raise ValueError(f"{value!r} is not a rig attribute 'node.attr' (the node may carry namespaces 'ns:node')")
+    return value
+
+
+Name = Annotated[str, AfterValidator(_check_name)]
+"""Character, region and emotion names: they end up in file names and MLflow tags."""
+
+ControllerName = Annotated[str, AfterValidator(_check_controller_name)]
 """A rig attribute ``node.attr``; the node may carry Maya namespaces (``ns:node.attr``)."""
 
 Glob = Annotated[str, StringConstraints(min_length=1)]
@@ -44,7 +61,7 @@ class _LocatedError(ValueError):
 class _Model(BaseModel):
     """Strict, immutable, and unknown keys are errors."""
 
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, use_attribute_docstrings=True)
 
 
 class Controller(_Model):
@@ -101,14 +118,16 @@ class Character(_Model):
                 for name in matched:
                     first_label, first_loc = owner.setdefault(name, (label, (*loc, i)))
                     if first_label != label:
+                        via = f" (matched by {glob!r})" if glob != name else ""
                         raise _LocatedError(
                             (*loc, i),
-                            f"glob {glob!r} matches controller {name!r}, already in {first_label} "
-                            f"({_key_path(first_loc)}); a controller belongs to one region",
+                            f"controller {name!r}{via} is already in {first_label} ({_key_path(first_loc)}); "
+                            "a controller belongs to one region",
                         )
         for i, name in enumerate(names):
             if name not in owner:
-                raise _LocatedError(("controllers", i, "name"), f"controller {name!r} is in no region; add it to a region or to 'unused'")
+                message = f"controller {name!r} is in no region; add it to a region or to 'unused'"
+                raise _LocatedError(("controllers", i, "name"), message)
         return self
 
     def region_controllers(self, region: str) -> list[str]:
@@ -176,8 +195,8 @@ def load_character(path: str | Path) -> Character:
     except ValidationError as exc:
         raise RegistryError(path, [_issue(err, lines) for err in exc.errors()]) from None
     if character.character != path.stem:
-        loc: Loc = ("character",)
-        raise RegistryError(path, [Issue(_line(loc, lines), "character", f"name {character.character!r} does not match the file name {path.name!r}")])
+        message = f"name {character.character!r} does not match the file name {path.name!r}"
+        raise RegistryError(path, [Issue(_line(("character",), lines), "character", message)])
     return character
 
 
@@ -205,7 +224,8 @@ def _parse_yaml(path: Path, text: str) -> tuple[object, dict[Loc, int]]:
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         detail = "; ".join(p for p in (exc.context, exc.problem) if p)
-        raise RegistryError(path, [Issue(mark.line + 1 if mark else None, "", f"YAML syntax error: {detail}")]) from None
+        line = mark.line + 1 if mark else None
+        raise RegistryError(path, [Issue(line, "", f"YAML syntax error: {detail}")]) from None
     except yaml.YAMLError as exc:
         raise RegistryError(path, [Issue(None, "", f"YAML error: {exc}")]) from None
     finally:
@@ -227,7 +247,8 @@ def _index(path: Path, loader: yaml.SafeLoader, node: yaml.Node, loc: Loc, lines
             key = loader.construct_object(key_node)
             line = key_node.start_mark.line + 1
             if key in first_line:
-                raise RegistryError(path, [Issue(line, _key_path((*loc, str(key))), f"duplicate key {key!r} (first at line {first_line[key]})")])
+                message = f"duplicate key {key!r} (first at line {first_line[key]})"
+                raise RegistryError(path, [Issue(line, _key_path((*loc, str(key))), message)])
             first_line[key] = line
             lines[(*loc, key)] = line
             _index(path, loader, value_node, (*loc, key), lines)
@@ -248,10 +269,14 @@ def _issue(err: dict, lines: dict[Loc, int]) -> Issue:
     cause = err.get("ctx", {}).get("error")
     if isinstance(cause, _LocatedError):
         loc, message = (*loc, *cause.loc), cause.message
+    elif isinstance(cause, ValueError):
+        message = str(cause)
     elif err["type"] == "extra_forbidden":
         message = _unknown_key_message(loc)
     elif err["type"] == "missing":
         message = "required key is missing"
+    elif isinstance(err["input"], str | int | float | bool | None):
+        message = f"{message}, got {err['input']!r}"
     return Issue(_line(loc, lines), _key_path(loc), message)
 
 

@@ -17,6 +17,7 @@ os.environ.setdefault("DVC_NO_ANALYTICS", "1")
 os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 os.environ.setdefault("PREFECT_HOME", str(_STATE / "prefect"))
 os.environ.setdefault("NUMBA_CACHE_DIR", str(_STATE / "numba-cache"))
+os.environ.setdefault("DVC_SITE_CACHE_DIR", str(_STATE / "dvc-site-cache"))  # else DVC writes to /var/tmp
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:

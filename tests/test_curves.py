@@ -242,7 +242,7 @@ def test_auto_never_overshoots_neighbouring_keys(curve):
 
 
 @settings(max_examples=150, deadline=None)
-@given(curves(kinds=st.just(T.CLAMPED)), st.floats(0, CLAMPED_TOLERANCE))
+@given(curves(kinds=st.just(T.CLAMPED)), st.floats(0, 0.99 * CLAMPED_TOLERANCE))  # exactly at the tolerance, rounding decides
 def test_clamped_never_overshoots_a_neighbour_of_nearly_the_same_value(curve, delta):
     # Put key 1 within Maya's clamp tolerance of key 0: the span between them must stay inside.
     keys = list(curve.keys)
