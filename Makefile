@@ -24,8 +24,15 @@ $(STAMP): pyproject.toml constraints.txt
 test: setup
 	$(BIN)/python -m pytest -q
 
+# Until the demo show and the training pipeline exist, the demo shows the curve engine on a real
+# Maya file: list its curves, convert it, bake and reduce it with a plot.
+DEMO_OUT = .a2r/demo
 demo: setup
-	$(BIN)/a2r demo
+	@mkdir -p $(DEMO_OUT)
+	$(BIN)/a2r curves tests/fixtures/maya/connected_sphere_anim.ma
+	$(BIN)/a2r convert tests/fixtures/maya/connected_sphere_anim.ma $(DEMO_OUT)/sphere.anim
+	$(BIN)/a2r reduce tests/fixtures/maya/connected_sphere_anim.ma $(DEMO_OUT)/sphere-reduced.json --plot $(DEMO_OUT)/sphere-reduced.png
+	@echo "The full demo (demo show -> ingest -> train -> animate) comes with later issues."
 
 bench: setup
 	$(BIN)/python bench/curves.py

@@ -196,7 +196,7 @@ def _plateau_flat(t: np.ndarray, v: np.ndarray, outside: bool) -> np.ndarray:
         return flat
     tp, tk, tn = t[:-2], t[1:-1], t[2:]
     py, ny = v[:-2] - v[1:-1], v[2:] - v[1:-1]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # extrema give 0/0: masked below
         if not outside:
             # The in handle of the smooth tangent, relative to the key; flatten if it passes the
             # previous key, or (when the next side is gentler) passes the next side's slope.

@@ -208,17 +208,23 @@ def one_sided_slope(curve: Curve, t: float, side: int, eps: float = 1e-6) -> flo
 @given(curves(weighted=st.just(False)))
 def test_flat_sides_have_zero_slope_at_their_key(curve):
     keys = curve.keys
+    ins, outs = curve.slopes()
     for i, k in enumerate(keys):
-        # The numerical derivative's error grows with the span's steepness: scale the bound by it.
+        # A finite difference errs by eps x curvature: bound it by the span's steepness.
         if k.out_type is T.FLAT and i < len(keys) - 1:
-            gap, secant = keys[i + 1].time - k.time, abs(keys[i + 1].value - k.value) / (keys[i + 1].time - k.time)
-            assert one_sided_slope(curve, k.time, +1, 1e-6 * gap) == pytest.approx(0.0, abs=1e-4 * (1 + secant))
+            nxt = keys[i + 1]
+            gap = nxt.time - k.time
+            steep = abs(nxt.value - k.value) / gap + abs(ins[i + 1])
+            assert outs[i] == 0.0
+            assert one_sided_slope(curve, k.time, +1, 1e-8 * gap) == pytest.approx(0.0, abs=1e-5 * (1 + steep))
         if k.in_type is T.FLAT and i > 0:
             prev = keys[i - 1]
             if prev.out_type in (T.STEP, T.STEPNEXT):
                 continue  # a stepped span has no slope to speak of
-            gap, secant = k.time - prev.time, abs(k.value - prev.value) / (k.time - prev.time)
-            assert one_sided_slope(curve, k.time, -1, 1e-6 * gap) == pytest.approx(0.0, abs=1e-4 * (1 + secant))
+            gap = k.time - prev.time
+            steep = abs(k.value - prev.value) / gap + abs(outs[i - 1])
+            assert ins[i] == 0.0
+            assert one_sided_slope(curve, k.time, -1, 1e-8 * gap) == pytest.approx(0.0, abs=1e-5 * (1 + steep))
 
 
 def within_span(curve: Curve, i: int) -> bool:

@@ -1,0 +1,81 @@
+"""The a2r CLI as a user runs it: a real process, its output, its exit codes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from a2r.formats import read_curves
+
+
+def a2r(*args: str | Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "a2r", *map(str, args)], capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture()
+def sphere(fixtures_dir: Path) -> Path:
+    return fixtures_dir / "maya" / "connected_sphere_anim.ma"
+
+
+def test_curves_json_summarises_the_file(sphere):
+    run = a2r("curves", sphere, "--json")
+    assert run.returncode == 0, run.stderr
+    summary = json.loads(run.stdout)
+    assert (summary["fps"], summary["curves"], summary["keys"]) == (24.0, 32, 64)
+    first = summary["controllers"][0]
+    assert set(first) == {"name", "keys", "first", "last"} and "." in first["name"]
+
+
+def test_curves_table_lists_controllers_and_tangent_types(sphere):
+    run = a2r("curves", sphere)
+    assert run.returncode == 0, run.stderr
+    names = list(read_curves(sphere).curves)
+    assert names[0] in run.stdout and "32 curves at 24 fps" in run.stdout
+
+
+@pytest.mark.parametrize("suffix", [".anim", ".json", ".ma"])
+def test_convert_keeps_every_evaluated_frame(tmp_path, sphere, suffix):
+    target = tmp_path / f"out{suffix}"
+    run = a2r("convert", sphere, target)
+    assert run.returncode == 0, run.stderr
+    before, after = read_curves(sphere), read_curves(target)
+    assert after.fps == before.fps and set(after.curves) == set(before.curves)
+    for name, curve in before.curves.items():
+        frames = np.arange(curve.keys[0].time - 5, curve.keys[-1].time + 6)
+        np.testing.assert_allclose(after.curves[name].sample(frames), curve.sample(frames), atol=1e-9, rtol=0)
+
+
+def test_reduce_writes_keys_and_a_plot(tmp_path, fixtures_dir):
+    source = fixtures_dir / "maya" / "connected_bake.ma"
+    run = a2r("reduce", source, tmp_path / "reduced.json", "--tolerance", "0.001", "--plot", tmp_path / "reduced.png")
+    assert run.returncode == 0, run.stderr
+    assert (tmp_path / "reduced.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    reduced = read_curves(tmp_path / "reduced.json")
+    assert set(reduced.curves) == set(read_curves(source).curves)
+
+
+@pytest.mark.parametrize(
+    "name, content, expected",
+    [
+        ("broken.anim", "animVersion 1.1;\ntimeUnit film;\nanim translate.translateX translateX node 0 1 0;\nanimData {\n  keys {\n    1 0 banana auto 1 1 0;\n  }\n}\n", "broken.anim:6"),
+        ("broken.ma", "//Maya ASCII 2016 scene\ncreateNode animCurveTU -n \"c\";\n\tsetAttr -s 2 \".ktv[0:1]\" 1 0 2;\n", "broken.ma:3"),
+        ("broken.json", "{\"format\": \"a2r.keys/1\",\n\"fps\": }", "broken.json:2"),
+        ("curves.txt", "hello", "unsupported curves format .txt"),
+        ("missing.anim", None, "no such file"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line_and_no_traceback(tmp_path, name, content, expected):
+    path = tmp_path / name
+    if content is not None:
+        path.write_text(content)
+    for command in (("curves", path), ("convert", path, tmp_path / "out.json")):
+        run = a2r(*command)
+        assert run.returncode == 2
+        assert "Traceback" not in run.stderr
+        lines = run.stderr.strip().splitlines()
+        assert len(lines) == 1 and expected in lines[0], run.stderr
