@@ -28,13 +28,15 @@ HERE = Path(__file__).resolve().parent
 
 
 def uniform_keys_needed(dense: np.ndarray, tolerance: float) -> int:
-    """Keys of the coarsest uniform decimation (spline through every k-th frame) within tolerance."""
+    """Keys of the coarsest uniform decimation (every k-th frame kept, slopes from the samples'
+    central differences) that stays within the tolerance: the naive baseline."""
     n = len(dense)
     frames = np.arange(n, dtype=float)
+    slopes = np.gradient(dense)
     for step in range(min(n - 1, 64), 0, -1):
         picks = np.unique(np.append(np.arange(0, n, step), n - 1))
-        curve = Curve(tuple(Key(float(f), float(dense[f]), Tangent.SPLINE, Tangent.SPLINE) for f in picks))
-        if np.abs(curve.sample(frames) - dense).max() <= tolerance:
+        keys = tuple(Key(float(f), float(dense[f]), Tangent.FIXED, Tangent.FIXED, (1.0, slopes[f]), (1.0, slopes[f])) for f in picks)
+        if np.abs(Curve(keys).sample(frames) - dense).max() <= tolerance:
             return len(picks)
     return n
 
