@@ -15,8 +15,13 @@ from a2r.curves import Clip  # noqa: E402
 
 
 def plot_reduction(original: Clip, reduced: Clip, path: str | Path, max_curves: int = 6) -> None:
-    """Original (solid) vs reduced (dashed, dots at keys) for the busiest curves, as a PNG."""
-    names = sorted(original.curves, key=lambda n: -len(original.curves[n].keys))[:max_curves]
+    """Original (solid) vs reduced (dashed, dots at keys) for the busiest moving curves, as a PNG."""
+
+    def busy(name: str) -> tuple[bool, int]:
+        curve = original.curves[name]
+        return (len(curve.keys) > 1 and float(np.ptp(curve.values)) > 0, len(curve.keys))
+
+    names = sorted((n for n in original.curves if original.curves[n].keys), key=busy, reverse=True)[:max_curves]
     fig, axes = plt.subplots(len(names), 1, figsize=(10, 1.8 * len(names) + 0.6), sharex=True, squeeze=False)
     for ax, name in zip(axes[:, 0], names):
         before, after = original.curves[name], reduced.curves[name]
