@@ -26,7 +26,7 @@ from pathlib import Path
 
 from a2r.atomic import write_text_atomic
 from a2r.curves import Clip, Curve, CurveKind, Infinity, Key, Tangent
-from a2r.formats.errors import ParseError
+from a2r.formats.errors import ParseError, read_text
 from a2r.formats.units import fps_from_unit, unit_from_fps
 
 ANIM_VERSION = "1.1"
@@ -77,11 +77,7 @@ class _Cursor:
 def read(path: str | Path) -> Clip:
     """Read a .anim file into a Clip; raises ParseError naming the file, line and what was expected."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise ParseError(path, None, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    return _parse(path, text)
+    return _parse(path, read_text(path))
 
 
 def _parse(path: Path, text: str) -> Clip:

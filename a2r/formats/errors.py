@@ -14,3 +14,13 @@ class ParseError(ValueError):
         self.message = message
         where = f"{self.path}:{line}" if line is not None else f"{self.path}"
         super().__init__(f"{where}: {message}")
+
+
+def read_text(path: Path, errors: str = "strict") -> str:
+    """A curves file's text (UTF-8, BOM dropped); unreadable files raise ParseError, not OSError."""
+    try:
+        return path.read_bytes().decode("utf-8-sig", errors=errors)
+    except OSError as exc:
+        raise ParseError(path, None, f"cannot read file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ParseError(path, None, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None

@@ -17,7 +17,7 @@ import jsonschema
 
 from a2r.atomic import write_text_atomic
 from a2r.curves import Clip, Curve, CurveKind, Infinity, Key, Tangent
-from a2r.formats.errors import ParseError
+from a2r.formats.errors import ParseError, read_text
 
 FORMAT = "a2r.keys/1"
 _META_KEYS = ("character", "start_frame", "emotions")
@@ -149,10 +149,7 @@ def from_document(doc: Any, path: str | Path = "<keys>") -> Clip:
 def read(path: str | Path) -> Clip:
     """Read an ``a2r.keys/1`` file; syntax errors name the line, schema errors the JSON path."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParseError(path, None, f"cannot read file: {exc}") from None
+    text = read_text(path)
     try:
         doc = json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as exc:

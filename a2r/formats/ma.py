@@ -31,7 +31,7 @@ from pathlib import Path
 from a2r.atomic import write_text_atomic
 from a2r.curves import Clip, Curve, CurveKind, Infinity, Key, Tangent
 from a2r.formats import mel
-from a2r.formats.errors import ParseError
+from a2r.formats.errors import ParseError, read_text
 from a2r.formats.units import fps_from_unit, unit_from_fps
 
 __all__ = ["read", "write", "parse", "dumps", "TANGENT_BY_CODE", "INFINITY_BY_CODE", "DEFAULT_TANGENT"]
@@ -105,7 +105,8 @@ class _Scene:
 def read(path: str | Path) -> Clip:
     """Read the animation curves of a Maya ASCII file; ParseError names the line on bad input."""
     path = Path(path)
-    return parse(path.read_bytes().decode("utf-8", errors="replace"), path)
+    # Maya writes the scene's codeset (often 1252) into strings and comments: never fail on those.
+    return parse(read_text(path, errors="replace"), path)
 
 
 def parse(text: str, path: str | Path) -> Clip:
