@@ -19,6 +19,7 @@ from a2r.keyreduce import reduce_clip
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Audio2Rig: audio to keys on your rig's own controllers.")
 console = Console()
 EXIT_BAD_INPUT = 2
+EXIT_QUARANTINED = 3
 
 
 def _fail(message: str) -> None:
@@ -107,3 +108,57 @@ def reduce(
         plot_reduction(clip, reduced, plot)
         typer.echo(f"wrote {plot}")
     typer.echo(f"wrote {target}")
+
+
+@app.command()
+def ingest(
+    character: Annotated[str | None, typer.Option(help="Only this character (default: every character with deliveries).")] = None,
+    shots: Annotated[Path | None, typer.Option(help="Deliveries folder (default: data/shots under the project).")] = None,
+    root: Annotated[Path, typer.Option(help="Project folder (registry/, params.yaml, data/).")] = Path("."),
+    record: Annotated[bool, typer.Option("--dvc/--no-dvc", help="Record the new data versions with DVC.")] = True,
+) -> None:
+    """Validate delivered shots into the character tables; quarantine bad shots with a report.
+
+    Exit code 0 when every shot was accepted, 3 when some are quarantined (the rest are ingested),
+    2 on a usage, registry or params error.
+    """
+    from a2r.config import ConfigError, IngestConfig, load_params, section
+    from a2r.env import use_embedded_defaults
+    from a2r.ingest import ProjectPaths
+    from a2r.rig import RegistryError, load_registry
+
+    paths = ProjectPaths.at(root, shots)
+    use_embedded_defaults(paths.root)
+    try:
+        section(load_params(paths.root / "params.yaml"), "ingest", IngestConfig)
+        registry = load_registry(paths.registry)
+    except (RegistryError, ConfigError) as exc:
+        _fail(str(exc).splitlines()[0] if isinstance(exc, ConfigError) else str(exc))
+    if character is not None and character not in registry:
+        _fail(f"unknown character {character!r}; the registry has: {', '.join(sorted(registry)) or 'none'}")
+    if not paths.shots.is_dir():
+        _fail(f"{paths.shots}: no deliveries folder")
+
+    from flows.ingest import run_ingest
+
+    summaries = run_ingest(paths.root, character, shots, record)
+    table = Table(title="ingest")
+    for column in ("character", "accepted", "extracted", "skipped", "quarantined", "removed", "dropped controllers", "controller-frames"):
+        table.add_column(column, justify="left" if column in ("character", "dropped controllers") else "right")
+    for s in summaries:
+        table.add_row(s.character, str(len(s.accepted)), str(len(s.extracted)), str(len(s.skipped)), str(len(s.quarantined)), str(len(s.removed)), ", ".join(s.dropped) or "-", f"{s.controller_frames:,}")
+    console.print(table)
+    for s in summaries:
+        for shot_id, lines in s.quarantined.items():
+            report = paths.quarantine_report(s.character, shot_id)
+            shown = report.relative_to(paths.root) if report.is_relative_to(paths.root) else report
+            console.print(f"[bold red]quarantined[/] {s.character}/{shot_id} -> {shown}")
+            for line in lines:
+                console.print(f"  {line}", markup=False, highlight=False)
+        for controller, why in s.dropped.items():
+            console.print(f"dropped {s.character} {controller}: {why}", markup=False, highlight=False)
+        for shot_id, notes in s.notes.items():
+            for note in notes:
+                console.print(f"note {s.character}/{shot_id}: {note}", markup=False, highlight=False)
+    if any(s.quarantined for s in summaries):
+        raise typer.Exit(EXIT_QUARANTINED)

@@ -211,13 +211,17 @@ def load_registry(directory: str | Path) -> dict[str, Character]:
 # --- YAML with line numbers -------------------------------------------------------------------
 
 
-def _parse_yaml(path: Path, text: str) -> tuple[object, dict[Loc, int]]:
-    """The document's data and the 1-based line of every key path; syntax errors and duplicate keys raise."""
+def _parse_yaml(path: Path, text: str, expected: str = "a character mapping") -> tuple[object, dict[Loc, int]]:
+    """The document's data and the 1-based line of every key path; syntax errors and duplicate keys raise.
+
+    Also used for other YAML files (``a2r.shots`` reads ``shot.yaml`` with it): ``expected`` says
+    what an empty file should have held.
+    """
     loader = yaml.SafeLoader(text)
     try:
         node = loader.get_single_node()
         if node is None:
-            raise RegistryError(path, [Issue(1, "", "file is empty; expected a character mapping")])
+            raise RegistryError(path, [Issue(1, "", f"file is empty; expected {expected}")])
         lines: dict[Loc, int] = {(): node.start_mark.line + 1}
         _index(path, loader, node, (), lines)
         data = loader.construct_document(node)
@@ -262,8 +266,11 @@ def _line(loc: Loc, lines: dict[Loc, int]) -> int:
     return 1
 
 
-def _issue(err: dict, lines: dict[Loc, int]) -> Issue:
-    """A pydantic error as an Issue, with the located checks' own key path and message."""
+def _issue(err: dict, lines: dict[Loc, int], root: type[BaseModel] | None = None) -> Issue:
+    """A pydantic error as an Issue, with the located checks' own key path and message.
+
+    ``root`` is the model the document was validated against (default: ``Character``).
+    """
     loc: Loc = tuple(part for part in err["loc"] if part != "[key]")
     message = err["msg"]
     cause = err.get("ctx", {}).get("error")
@@ -272,7 +279,7 @@ def _issue(err: dict, lines: dict[Loc, int]) -> Issue:
     elif isinstance(cause, ValueError):
         message = str(cause)
     elif err["type"] == "extra_forbidden":
-        message = _unknown_key_message(loc)
+        message = _unknown_key_message(loc, root or Character)
     elif err["type"] == "missing":
         message = "required key is missing"
     elif isinstance(err["input"], str | int | float | bool | None):
@@ -280,9 +287,9 @@ def _issue(err: dict, lines: dict[Loc, int]) -> Issue:
     return Issue(_line(loc, lines), _key_path(loc), message)
 
 
-def _unknown_key_message(loc: Loc) -> str:
+def _unknown_key_message(loc: Loc, root: type[BaseModel]) -> str:
     """``unknown key 'x'``, with the keys allowed there and the closest match."""
-    model = _model_at(loc[:-1])
+    model = _model_at(loc[:-1], root)
     if model is None:
         return f"unknown key {loc[-1]!r}"
     allowed = list(model.model_fields)
@@ -291,9 +298,9 @@ def _unknown_key_message(loc: Loc) -> str:
     return f"unknown key {loc[-1]!r} (allowed: {', '.join(allowed)}){hint}"
 
 
-def _model_at(loc: Loc) -> type[BaseModel] | None:
-    """The model class that validates the mapping at ``loc`` inside a Character, if any."""
-    annotation: object = Character
+def _model_at(loc: Loc, root: type[BaseModel]) -> type[BaseModel] | None:
+    """The model class that validates the mapping at ``loc`` inside a ``root`` document, if any."""
+    annotation: object = root
     for part in loc:
         if isinstance(annotation, type) and issubclass(annotation, BaseModel):
             field = annotation.model_fields.get(str(part))

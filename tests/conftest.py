@@ -29,3 +29,12 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 def fixtures_dir() -> Path:
     """The checked-in test fixtures (real Maya files and others)."""
     return Path(__file__).parent / "fixtures"
+
+
+@pytest.fixture(scope="session")
+def prefect_harness():
+    """One ephemeral Prefect server for the whole session (it costs seconds to start)."""
+    from prefect.testing.utilities import prefect_test_harness
+
+    with prefect_test_harness(server_startup_timeout=120):
+        yield

@@ -1,0 +1,55 @@
+"""Tunable numbers from ``params.yaml`` (the DVC params), one typed section per component.
+
+Each component declares its section as a pydantic model with defaults, so a missing
+``params.yaml`` or a missing key still runs, and a misspelt key is an error, not a silent default.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TypeVar
+
+import yaml
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+Section = TypeVar("Section", bound=BaseModel)
+
+
+class ConfigError(ValueError):
+    """params.yaml is unreadable or a section does not validate."""
+
+
+class IngestConfig(BaseModel):
+    """Settings of shot ingest."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    sample_rate: int = 16000  # audio is decoded, mixed to mono and resampled to this rate
+    silence_dbfs: float = -50.0  # a shot whose audio peaks below this is rejected as silent
+    audio_slack_frames: float = 1.0  # audio may stop this many frames before the animation ends
+    workers: int = 4  # concurrent extraction tasks
+    lock_timeout_s: float = 600.0  # how long an ingest waits for another one on the same character
+
+
+def load_params(path: str | Path) -> dict:
+    """The whole params.yaml as a dict ({} if the file does not exist)."""
+    path = Path(path)
+    if not path.is_file():
+        return {}
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of sections")
+    return data
+
+
+def section(params: dict, name: str, model: type[Section]) -> Section:
+    """One validated section of the params (defaults where the file is silent)."""
+    try:
+        return model.model_validate(params.get(name) or {})
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        key = ".".join(str(p) for p in first["loc"])
+        raise ConfigError(f"params.yaml: {name}.{key}: {first['msg']}") from None

@@ -1,0 +1,25 @@
+"""The embedded default: tool state under the project's ``.a2r/`` unless the user configured it.
+
+Set before Prefect, MLflow or DVC are imported; values already in the environment win, which is
+how a cluster setup (PREFECT_API_URL, MLFLOW_TRACKING_URI, ...) takes over.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def use_embedded_defaults(root: str | Path) -> None:
+    """Point Prefect, numba and DVC at ``<root>/.a2r`` and silence their telemetry."""
+    state = Path(root).resolve() / ".a2r"
+    defaults = {
+        "PREFECT_HOME": str(state / "prefect"),
+        # Prefect's telemetry writes to the same SQLite file and trips "database is locked".
+        "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+        "MLFLOW_DISABLE_TELEMETRY": "true",
+        "DVC_NO_ANALYTICS": "1",
+        "NUMBA_CACHE_DIR": str(state / "numba-cache"),
+    }
+    for key, value in defaults.items():
+        os.environ.setdefault(key, value)

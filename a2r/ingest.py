@@ -1,0 +1,276 @@
+"""Ingest of a character's deliveries: plan what changed, store each shot's outcome, rebuild tables.
+
+The steps are pure functions over a project folder; ``flows/ingest.py`` wires them into a Prefect
+flow (extraction of shots in parallel, the rest after). Layout under the project root:
+
+- ``data/shots/<character>/<shot>/``: deliveries (read only, never modified);
+- ``data/tables/<character>/shots/<shot>.parquet`` and ``.json``: each accepted shot's rows and
+  per-shot record, kept so an unchanged shot is never extracted again;
+- ``data/tables/<character>.parquet``, ``<character>.shots.parquet``, ``<character>.report.json``:
+  the character's tables (unkeyed controllers dropped) and what went into them;
+- ``data/quarantine/<character>/<shot>.json``: every rejected shot with each problem found.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from filelock import FileLock, Timeout
+
+from a2r.atomic import write_text_atomic
+from a2r.extract import ShotOutcome, face_controllers
+from a2r.problems import Problem
+from a2r.rig import Character
+from a2r.shots import Delivery, discover, report_name
+from a2r.tables import Shots, emotion_columns, table_digest, validation_problems, write_parquet
+
+
+class IngestBusy(RuntimeError):
+    """Another ingest of the same character held the lock for longer than the timeout."""
+
+
+@dataclass(frozen=True)
+class ProjectPaths:
+    """Where a project keeps its deliveries, registry, tables and quarantine."""
+
+    root: Path
+    shots: Path
+    registry: Path
+    tables: Path
+    quarantine: Path
+
+    @classmethod
+    def at(cls, root: str | Path, shots: str | Path | None = None) -> ProjectPaths:
+        root = Path(root).resolve()
+        return cls(
+            root=root,
+            shots=Path(shots).resolve() if shots is not None else root / "data" / "shots",
+            registry=root / "registry",
+            tables=root / "data" / "tables",
+            quarantine=root / "data" / "quarantine",
+        )
+
+    def part(self, character: str, shot_id: str) -> Path:
+        """The stored rows of one accepted shot (``.parquet``; its record is the ``.json`` beside)."""
+        return self.tables / character / "shots" / f"{report_name(shot_id)}.parquet"
+
+    def quarantine_report(self, character: str, shot_id: str) -> Path:
+        return self.quarantine / character / f"{report_name(shot_id)}.json"
+
+    def frames_table(self, character: str) -> Path:
+        return self.tables / f"{character}.parquet"
+
+    def shots_table(self, character: str) -> Path:
+        return self.tables / f"{character}.shots.parquet"
+
+    def report(self, character: str) -> Path:
+        return self.tables / f"{character}.report.json"
+
+    def lock(self, character: str) -> Path:
+        return self.root / ".a2r" / "locks" / f"ingest-{character}.lock"
+
+
+@contextmanager
+def character_lock(paths: ProjectPaths, character: str, timeout_s: float) -> Iterator[None]:
+    """Serialise ingests of one character across processes (others wait, then see no change)."""
+    path = paths.lock(character)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        with FileLock(str(path), timeout=timeout_s):
+            yield
+    except Timeout:
+        raise IngestBusy(f"another ingest of {character!r} still holds {path} after {timeout_s:g} s") from None
+
+
+@dataclass(frozen=True)
+class IngestPlan:
+    """Which deliveries to extract, which are unchanged since the last ingest, which are gone."""
+
+    character: str
+    extract: list[Delivery]
+    unchanged: list[Delivery]
+    unchanged_quarantined: list[Delivery]
+    removed: list[str]
+
+
+def _stored_hash(path: Path) -> tuple[str | None, str | None]:
+    """(shot id, content hash) recorded in a part's record or a quarantine report."""
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return None, None  # unreadable state is simply redone
+    return record.get("shot"), record.get("content_sha256")
+
+
+def plan_ingest(paths: ProjectPaths, character: str) -> IngestPlan:
+    """Compare the deliveries' content hashes with what the last ingest stored."""
+    deliveries = discover(paths.shots / character, character)
+    accepted = dict(_stored_hash(p) for p in (paths.tables / character / "shots").glob("*.json"))
+    quarantined = dict(_stored_hash(p) for p in (paths.quarantine / character).glob("*.json"))
+    extract, unchanged, unchanged_bad = [], [], []
+    for d in deliveries:
+        if accepted.get(d.shot_id) == d.content_sha256 and paths.part(character, d.shot_id).is_file():
+            unchanged.append(d)
+        elif quarantined.get(d.shot_id) == d.content_sha256:
+            unchanged_bad.append(d)
+        else:
+            extract.append(d)
+    present = {d.shot_id for d in deliveries}
+    removed = sorted((set(accepted) | set(quarantined)) - present - {None})
+    return IngestPlan(character, extract, unchanged, unchanged_bad, removed)
+
+
+def quarantine_document(character: str, outcome: ShotOutcome) -> dict:
+    """The quarantine report of a rejected shot: the delivery and every problem found."""
+    d = outcome.delivery
+    return {
+        "character": character,
+        "shot": d.shot_id,
+        "content_sha256": d.content_sha256,
+        "files": [p.relative_to(d.folder).as_posix() for p in d.files],
+        "problems": [p.to_json() for p in outcome.problems],
+        "notes": list(outcome.notes),
+    }
+
+
+def store_outcome(paths: ProjectPaths, character: str, outcome: ShotOutcome) -> None:
+    """Keep an accepted shot's rows, or its quarantine report; remove the other, now stale."""
+    shot_id = outcome.delivery.shot_id
+    part, report = paths.part(character, shot_id), paths.quarantine_report(character, shot_id)
+    if outcome.accepted:
+        write_parquet(outcome.frames, part)
+        write_text_atomic(part.with_suffix(".json"), json.dumps(outcome.shot, indent=1, sort_keys=True) + "\n")
+        report.unlink(missing_ok=True)
+    else:
+        write_text_atomic(report, json.dumps(quarantine_document(character, outcome), indent=1) + "\n")
+        part.unlink(missing_ok=True)
+        part.with_suffix(".json").unlink(missing_ok=True)
+
+
+def forget_shot(paths: ProjectPaths, character: str, shot_id: str) -> None:
+    """A delivery that was removed leaves the tables and the quarantine."""
+    part = paths.part(character, shot_id)
+    for path in (part, part.with_suffix(".json"), paths.quarantine_report(character, shot_id)):
+        path.unlink(missing_ok=True)
+
+
+def unkeyed_controllers(frames: pd.DataFrame) -> dict[str, str]:
+    """Controllers to drop, with why: never keyed in any shot, or never changing value.
+
+    The paper drops them so the nets do not learn to predict a constant.
+    """
+    grouped = frames.groupby("controller", sort=False)
+    keyed = grouped["is_key"].any()
+    spread = grouped["value"].max() - grouped["value"].min()
+    dropped = {}
+    for name in keyed.index:
+        if not keyed[name]:
+            dropped[name] = "no key in any shot"
+        elif spread[name] == 0:
+            dropped[name] = f"constant value {frames.loc[frames['controller'] == name, 'value'].iat[0]:g} in every shot"
+    return dropped
+
+
+@dataclass
+class IngestSummary:
+    """What one ingest of a character did (printed by the CLI, sent in the event payload)."""
+
+    character: str
+    accepted: list[str] = field(default_factory=list)
+    extracted: list[str] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+    quarantined: dict[str, list[str]] = field(default_factory=dict)
+    removed: list[str] = field(default_factory=list)
+    dropped: dict[str, str] = field(default_factory=dict)
+    notes: dict[str, list[str]] = field(default_factory=dict)
+    frames: int = 0
+    controller_frames: int = 0
+    table_digest: str | None = None
+
+    @property
+    def changed(self) -> list[str]:
+        """Accepted shots whose content is new to the tables, plus removed ones."""
+        return sorted(set(self.extracted) & set(self.accepted)) + self.removed
+
+
+def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSummary) -> IngestSummary:
+    """Concatenate every accepted shot's rows into the character's tables and write them atomically."""
+    name = character.character
+    records = sorted((json.loads(p.read_text(encoding="utf-8")) for p in (paths.tables / name / "shots").glob("*.json")), key=lambda r: r["shot"])
+    summary.accepted = [r["shot"] for r in records]
+    columns = ["shot", "fps", "start_frame", "end_frame", "n_frames", *emotion_columns(character.emotions)]
+    rest = ["audio_path", "audio_sha256", "audio_seconds", "audio_sample_rate", "audio_channels", "audio_offset_s", "curves_path", "phones_path", "n_keys", "content_sha256"]
+    shots = pd.DataFrame(records, columns=columns + rest)
+    for column in ("start_frame", "end_frame", "n_frames", "audio_sample_rate", "audio_channels", "n_keys"):
+        shots[column] = shots[column].astype(np.int64)
+    for column in ("shot", "audio_path", "audio_sha256", "curves_path", "content_sha256"):
+        shots[column] = shots[column].astype("str")
+    problems = validation_problems(shots, Shots)
+    if problems:  # every record was validated when its shot was accepted: this is a bug, not bad data
+        raise RuntimeError(f"per-shot table of {name!r} fails validation: {'; '.join(map(str, problems[:5]))}")
+
+    parts = [pd.read_parquet(paths.part(name, r["shot"])) for r in records]
+    frames = pd.concat(parts, ignore_index=True) if parts else _empty_frames()
+    summary.dropped = unkeyed_controllers(frames) if len(frames) else {c: "no accepted shot" for c in face_controllers(character)}
+    frames = frames[~frames["controller"].isin(list(summary.dropped))].reset_index(drop=True)
+    summary.frames = int(shots["n_frames"].sum())
+    summary.controller_frames = len(frames)
+    summary.table_digest = table_digest(frames, shots)
+
+    (paths.quarantine / name).mkdir(parents=True, exist_ok=True)  # a DVC output even when empty
+    write_parquet(frames, paths.frames_table(name))
+    write_parquet(shots, paths.shots_table(name))
+    report = {
+        "character": name,
+        "accepted": summary.accepted,
+        "quarantined": sorted(p.stem for p in (paths.quarantine / name).glob("*.json")),
+        "dropped_controllers": summary.dropped,
+        "controllers": sorted(set(frames["controller"])),
+        "frames": summary.frames,
+        "controller_frames": summary.controller_frames,
+        "table_digest": summary.table_digest,
+    }
+    write_text_atomic(paths.report(name), json.dumps(report, indent=1) + "\n")
+    return summary
+
+
+def summary_from_report(paths: ProjectPaths, summary: IngestSummary) -> IngestSummary | None:
+    """Fill a summary from the last ingest's report, when nothing changed since (None if no report)."""
+    try:
+        report = json.loads(paths.report(summary.character).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return None
+    if not paths.frames_table(summary.character).is_file():
+        return None
+    summary.accepted = report["accepted"]
+    summary.dropped = report["dropped_controllers"]
+    summary.frames = report["frames"]
+    summary.controller_frames = report["controller_frames"]
+    summary.table_digest = report["table_digest"]
+    return summary
+
+
+def _empty_frames() -> pd.DataFrame:
+    return pd.DataFrame(
+        {
+            "shot": pd.Series(dtype="str"),
+            "frame": pd.Series(dtype=np.int64),
+            "controller": pd.Series(dtype="str"),
+            "value": pd.Series(dtype=np.float64),
+            "is_key": pd.Series(dtype=bool),
+            "in_slope": pd.Series(dtype=np.float64),
+            "out_slope": pd.Series(dtype=np.float64),
+        }
+    )
+
+
+def quarantine_lines(paths: ProjectPaths, character: str, shot_id: str) -> list[str]:
+    """A quarantined shot's problems, as the lines a wrangler reads."""
+    report = json.loads(paths.quarantine_report(character, shot_id).read_text(encoding="utf-8"))
+    return [str(Problem(**p)) for p in report["problems"]]

@@ -1,0 +1,87 @@
+"""Test deliveries written like a wrangler would: real curves files (the project's writers),
+real WAV audio, a shot.yaml, for a tiny rig."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import soundfile as sf
+import yaml
+
+from a2r.curves import Clip, Curve, Key, Tangent
+from a2r.formats import write_curves
+
+TOY_RIG = {
+    "character": "toy",
+    "fps": 24,
+    "emotions": ["neutral", "happy", "sad"],
+    "controllers": [
+        {"name": "jaw_ctl.open", "min": 0.0, "max": 1.0, "default": 0.0},
+        {"name": "lips_ctl.pucker", "min": -1.0, "max": 1.0},
+        {"name": "lips_ctl.close", "min": 0.0, "max": 1.0},
+        {"name": "tongue_ctl.up", "min": 0.0, "max": 1.0},
+        {"name": "brow_ctl.raise", "min": -1.0, "max": 1.0},
+        {"name": "lid_ctl.blink", "min": 0.0, "max": 1.0},
+        {"name": "ear_ctl.wiggle", "min": -1.0, "max": 1.0},
+        {"name": "head_ctl.turn", "min": -45.0, "max": 45.0},
+    ],
+    "regions": {
+        "mouth": {"controllers": ["jaw_ctl.*", "lips_ctl.*"]},
+        "tongue": {"controllers": ["tongue_ctl.*"]},
+        "upper": {"controllers": ["brow_ctl.*", "lid_ctl.*", "ear_ctl.*"], "emotion_content": True, "smooth_sigma": 1.0},
+    },
+    "unused": ["head_ctl.*"],
+}
+# ear_ctl.wiggle is never keyed, lid_ctl.blink is keyed but never moves: both must be dropped.
+KEYED = ["jaw_ctl.open", "lips_ctl.pucker", "lips_ctl.close", "tongue_ctl.up", "brow_ctl.raise"]
+
+
+def write_project(root: Path, rig: dict = TOY_RIG) -> Path:
+    """A project folder with a registry holding ``rig``; returns the root."""
+    (root / "registry").mkdir(parents=True, exist_ok=True)
+    (root / "registry" / f"{rig['character']}.yaml").write_text(yaml.safe_dump(rig, sort_keys=False))
+    (root / "data" / "shots" / rig["character"]).mkdir(parents=True, exist_ok=True)
+    return root
+
+
+def toy_clip(n_frames: int, seed: int, fps: float = 24.0, start: int = 1) -> Clip:
+    """Sparse keys (every 3-6 frames) with mixed tangents on the keyed controllers."""
+    rng = np.random.default_rng(seed)
+    curves = {}
+    for i, name in enumerate(KEYED):
+        frames = [start]
+        while frames[-1] < start + n_frames - 1:
+            frames.append(min(frames[-1] + int(rng.integers(3, 7)), start + n_frames - 1))
+        kinds = [Tangent.AUTO, Tangent.SPLINE, Tangent.FLAT, Tangent.LINEAR]
+        keys = tuple(Key(float(f), float(rng.uniform(0, 1)), kinds[(i + j) % 4], kinds[(i + j) % 4]) for j, f in enumerate(frames))
+        curves[name] = Curve(keys)
+    curves["lid_ctl.blink"] = Curve((Key(float(start), 0.0, Tangent.FLAT, Tangent.FLAT), Key(float(start + n_frames - 1), 0.0, Tangent.FLAT, Tangent.FLAT)))
+    return Clip(fps, curves)
+
+
+def write_audio(path: Path, seconds: float, sample_rate: int = 16000, channels: int = 1, amplitude: float = 0.3, seed: int = 0) -> None:
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(seconds * sample_rate)) / sample_rate
+    voice = amplitude * np.sin(2 * np.pi * 180 * t) * (0.6 + 0.4 * np.sin(2 * np.pi * 3 * t)) + 0.01 * rng.standard_normal(len(t))
+    data = np.stack([voice] * channels, axis=1) if channels > 1 else voice
+    sf.write(path, data, sample_rate, subtype="PCM_16")
+
+
+def write_shot(
+    root: Path,
+    shot_id: str,
+    n_frames: int = 48,
+    seed: int = 0,
+    fmt: str = "anim",
+    emotion: object = "happy",
+    character: str = "toy",
+    fps: float = 24.0,
+) -> Path:
+    """One delivery folder: curves.<fmt>, audio.wav covering the frames, shot.yaml."""
+    folder = root / "data" / "shots" / character / shot_id
+    folder.mkdir(parents=True, exist_ok=True)
+    write_curves(toy_clip(n_frames, seed, fps), folder / f"curves.{fmt}")
+    write_audio(folder / "audio.wav", n_frames / fps + 0.1, seed=seed)
+    (folder / "shot.yaml").write_text(yaml.safe_dump({"emotion": emotion}))
+    return folder

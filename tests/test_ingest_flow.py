@@ -1,0 +1,136 @@
+"""Ingest end to end: the real Prefect flow (test harness) into a real DVC repo in a temp dir."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from a2r.formats import read_curves
+from a2r.ingest import ProjectPaths
+from tests.deliveries import KEYED, write_project, write_shot
+
+REPO = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.integration
+
+
+def run(*cmd: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
+    result = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=300, env=env)
+    assert result.returncode == 0, f"{' '.join(cmd)}\n{result.stdout}\n{result.stderr}"
+    return result
+
+
+def dvc_project(root: Path) -> Path:
+    """A git + DVC project laid out like this repository, with the toy rig and its code."""
+    write_project(root)
+    for name in ("dvc.yaml", "params.yaml"):
+        shutil.copy(REPO / name, root / name)
+    for package in ("a2r", "flows"):
+        shutil.copytree(REPO / package, root / package, ignore=shutil.ignore_patterns("__pycache__"))
+    run("git", "init", "-q", cwd=root)
+    run(sys.executable, "-m", "dvc", "init", "-q", cwd=root)
+    return root
+
+
+def dvc_status(root: Path) -> dict:
+    from dvc.repo import Repo
+
+    with Repo(str(root)) as repo:
+        return repo.status()
+
+
+def snapshot(folder: Path) -> dict[str, tuple[bytes, int]]:
+    return {p.relative_to(folder).as_posix(): (p.read_bytes(), p.stat().st_mtime_ns) for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture()
+def project(tmp_path: Path) -> Path:
+    root = dvc_project(tmp_path / "show")
+    write_shot(root, "sh010", n_frames=40, seed=1, fmt="anim", emotion="happy")
+    write_shot(root, "sh020", n_frames=52, seed=2, fmt="ma", emotion={"sad": 0.7, "neutral": 0.3})
+    write_shot(root, "sh030", n_frames=36, seed=3, fmt="json", emotion="neutral")
+    return root
+
+
+def test_ingest_versions_the_data_and_only_redoes_what_changed(project, prefect_harness):
+    from flows.ingest import ingest
+
+    paths = ProjectPaths.at(project)
+    deliveries = snapshot(paths.shots)
+    [summary] = ingest(root=str(project))
+    assert summary.accepted == ["sh010", "sh020", "sh030"] and summary.extracted == summary.accepted
+    assert summary.dropped == {"lid_ctl.blink": "constant value 0 in every shot", "ear_ctl.wiggle": "no key in any shot"}
+    assert summary.quarantined == {}
+
+    frames = pd.read_parquet(paths.frames_table("toy"))
+    shots = pd.read_parquet(paths.shots_table("toy")).set_index("shot")
+    assert sorted(frames["controller"].unique()) == sorted(KEYED)  # head_ctl is unused, two dropped
+    assert len(frames) == (40 + 52 + 36) * len(KEYED) == summary.controller_frames
+    assert shots.loc["sh020", "emotion_sad"] == pytest.approx(0.7) and shots.loc["sh010", "emotion_happy"] == 1.0
+    # Values are the curves evaluated at each frame, keys flagged with their slopes.
+    clip = read_curves(paths.shots / "toy" / "sh020" / "curves.ma")
+    jaw = frames[(frames["shot"] == "sh020") & (frames["controller"] == "jaw_ctl.open")]
+    np.testing.assert_allclose(jaw["value"], clip.curves["jaw_ctl.open"].sample(jaw["frame"].to_numpy(float)), atol=1e-12)
+    keyed_frames = jaw.loc[jaw["is_key"], "frame"].to_numpy()
+    np.testing.assert_array_equal(keyed_frames, clip.curves["jaw_ctl.open"].times.astype(int))
+    assert jaw.loc[~jaw["is_key"], "in_slope"].isna().all() and jaw.loc[jaw["is_key"], "in_slope"].notna().all()
+
+    assert dvc_status(project) == {}, "a direct ingest must leave DVC clean"
+    assert snapshot(paths.shots) == deliveries, "deliveries are never modified"
+
+    tables_before = snapshot(paths.tables)
+    [again] = ingest(root=str(project))
+    assert again.extracted == [] and sorted(again.skipped) == ["sh010", "sh020", "sh030"]
+    assert snapshot(paths.tables) == tables_before, "re-running changes nothing"
+    assert again.changed == []
+
+    write_shot(project, "sh020", n_frames=52, seed=9, fmt="ma", emotion="sad")  # the animator re-delivers one shot
+    [edited] = ingest(root=str(project))
+    assert edited.extracted == ["sh020"] and edited.changed == ["sh020"]
+    frames_after = pd.read_parquet(paths.frames_table("toy"))
+    pd.testing.assert_frame_equal(
+        frames_after[frames_after["shot"] != "sh020"].reset_index(drop=True), frames[frames["shot"] != "sh020"].reset_index(drop=True)
+    )
+    assert dvc_status(project) == {}
+
+    # `dvc repro` runs the same command and must rebuild the very same tables.
+    expected = {name: pd.read_parquet(paths.tables / name) for name in ("toy.parquet", "toy.shots.parquet")}
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    run(sys.executable, "-m", "dvc", "repro", "--force", "ingest", cwd=project, env=env)
+    for name, table in expected.items():
+        pd.testing.assert_frame_equal(pd.read_parquet(paths.tables / name), table)
+    assert dvc_status(project) == {}
+
+
+def test_ingest_emits_an_event_for_the_changed_character(project, prefect_harness):
+    import asyncio
+
+    from prefect.client.orchestration import get_client
+    from prefect.events.filters import EventFilter, EventNameFilter, EventResourceFilter
+
+    from flows.ingest import EVENT, ingest
+
+    ingest(root=str(project), record_versions=False)
+
+    async def read() -> list:
+        async with get_client() as client:
+            for _ in range(50):  # events reach the server asynchronously
+                page = await client.read_events(
+                    limit=50,
+                    filter=EventFilter(event=EventNameFilter(name=[EVENT]), resource=EventResourceFilter(id=["a2r.character.toy"]))
+                )
+                if page.events:
+                    return page.events
+                await asyncio.sleep(0.2)
+        return []
+
+    events = asyncio.run(read())
+    assert events, "no a2r.shots.ingested event reached the server"
+    assert events[0].payload["character"] == "toy"
+    assert events[0].payload["changed"] == ["sh010", "sh020", "sh030"]
