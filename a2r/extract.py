@@ -149,7 +149,7 @@ def extract_shot(delivery: Delivery, character: Character, config: IngestConfig)
             notes.append(f"audio converted from {info.sample_rate} Hz x{info.channels} to {config.sample_rate} Hz mono")
         peak = peak_dbfs(audio.samples)
         if peak < config.silence_dbfs:
-            problems.append(Problem("audio", f"audio is silent (peak {peak:.1f} dBFS, below {config.silence_dbfs:g} dBFS)", file=delivery.audio.name))
+            problems.append(Problem("audio.silent", f"audio is silent (peak {peak:.1f} dBFS, below {config.silence_dbfs:g} dBFS)", file=delivery.audio.name))
 
     if problems or spec is None or clip is None or weights is None or audio is None:
         return ShotOutcome(delivery, problems=tuple(problems), notes=tuple(notes))
@@ -164,7 +164,7 @@ def extract_shot(delivery: Delivery, character: Character, config: IngestConfig)
             f"audio is {audio.duration_s:.3f} s but the animation needs {needed:.3f} s "
             f"(frames {start}-{end} at {character.fps:g} fps after an offset of {spec.audio_offset_s:g} s)"
         )
-        return ShotOutcome(delivery, problems=(Problem("audio", message, file=delivery.audio.name),), notes=tuple(notes))
+        return ShotOutcome(delivery, problems=(Problem("audio.too_short", message, file=delivery.audio.name),), notes=tuple(notes))
 
     frames = controller_frames(clip, character, delivery.shot_id, start, end)
     table_problems = validation_problems(

@@ -3,6 +3,9 @@ real WAV audio, a shot.yaml, for a tiny rig."""
 
 from __future__ import annotations
 
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +36,7 @@ TOY_RIG = {
     },
     "unused": ["head_ctl.*"],
 }
+REPO = Path(__file__).resolve().parents[1]
 # ear_ctl.wiggle is never keyed, lid_ctl.blink is keyed but never moves: both must be dropped.
 KEYED = ["jaw_ctl.open", "lips_ctl.pucker", "lips_ctl.close", "tongue_ctl.up", "brow_ctl.raise"]
 
@@ -85,3 +89,22 @@ def write_shot(
     write_audio(folder / "audio.wav", n_frames / fps + 0.1, seed=seed)
     (folder / "shot.yaml").write_text(yaml.safe_dump({"emotion": emotion}))
     return folder
+
+
+def run(*cmd: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
+    """Run a command; fail the test with its output if it fails."""
+    result = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=300, env=env)
+    assert result.returncode == 0, f"{' '.join(cmd)}\n{result.stdout}\n{result.stderr}"
+    return result
+
+
+def dvc_project(root: Path) -> Path:
+    """A git + DVC project laid out like this repository, with the toy rig and the real code."""
+    write_project(root)
+    for name in ("dvc.yaml", "params.yaml"):
+        shutil.copy(REPO / name, root / name)
+    for package in ("a2r", "flows"):
+        shutil.copytree(REPO / package, root / package, ignore=shutil.ignore_patterns("__pycache__"))
+    run("git", "init", "-q", cwd=root)
+    run(sys.executable, "-m", "dvc", "init", "-q", cwd=root)
+    return root

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import os
-import shutil
-import subprocess
 import sys
+from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -14,28 +13,9 @@ import pytest
 
 from a2r.formats import read_curves
 from a2r.ingest import ProjectPaths
-from tests.deliveries import KEYED, write_project, write_shot
+from tests.deliveries import KEYED, dvc_project, run, write_shot
 
-REPO = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.integration
-
-
-def run(*cmd: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
-    result = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=300, env=env)
-    assert result.returncode == 0, f"{' '.join(cmd)}\n{result.stdout}\n{result.stderr}"
-    return result
-
-
-def dvc_project(root: Path) -> Path:
-    """A git + DVC project laid out like this repository, with the toy rig and its code."""
-    write_project(root)
-    for name in ("dvc.yaml", "params.yaml"):
-        shutil.copy(REPO / name, root / name)
-    for package in ("a2r", "flows"):
-        shutil.copytree(REPO / package, root / package, ignore=shutil.ignore_patterns("__pycache__"))
-    run("git", "init", "-q", cwd=root)
-    run(sys.executable, "-m", "dvc", "init", "-q", cwd=root)
-    return root
 
 
 def dvc_status(root: Path) -> dict:
@@ -112,10 +92,11 @@ def test_ingest_emits_an_event_for_the_changed_character(project, prefect_harnes
     import asyncio
 
     from prefect.client.orchestration import get_client
-    from prefect.events.filters import EventFilter, EventNameFilter, EventResourceFilter
+    from prefect.events.filters import EventFilter, EventNameFilter, EventOccurredFilter, EventResourceFilter
 
     from flows.ingest import EVENT, ingest
 
+    started = datetime.now(timezone.utc)
     ingest(root=str(project), record_versions=False)
 
     async def read() -> list:
@@ -123,7 +104,11 @@ def test_ingest_emits_an_event_for_the_changed_character(project, prefect_harnes
             for _ in range(50):  # events reach the server asynchronously
                 page = await client.read_events(
                     limit=50,
-                    filter=EventFilter(event=EventNameFilter(name=[EVENT]), resource=EventResourceFilter(id=["a2r.character.toy"]))
+                    filter=EventFilter(
+                        occurred=EventOccurredFilter(since=started),
+                        event=EventNameFilter(name=[EVENT]),
+                        resource=EventResourceFilter(id=["a2r.character.toy"]),
+                    ),
                 )
                 if page.events:
                     return page.events

@@ -1,0 +1,67 @@
+"""`a2r ingest` as wranglers run it: real processes, exit codes, and two at once."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from a2r.ingest import ProjectPaths
+from tests.deliveries import dvc_project, write_project, write_shot
+
+pytestmark = pytest.mark.integration
+
+
+def a2r_env(root: Path) -> dict:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
+    env["PREFECT_HOME"] = str(root / ".a2r" / "prefect")
+    return env
+
+
+def a2r(root: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "a2r", "ingest", "--root", str(root), *args], capture_output=True, text=True, timeout=300, env=a2r_env(root))
+
+
+def test_exit_codes_and_summary(tmp_path):
+    root = write_project(tmp_path / "show")
+    write_shot(root, "sh010", seed=1)
+    ok = a2r(root, "--no-dvc")
+    assert ok.returncode == 0, ok.stderr
+    assert "toy" in ok.stdout and "ear_ctl.wiggle" in ok.stdout
+
+    bad = write_shot(root, "sh020", seed=2)
+    (bad / "shot.yaml").write_text("emotion: smug\n")
+    some_bad = a2r(root, "--no-dvc")
+    assert some_bad.returncode == 3, some_bad.stdout + some_bad.stderr
+    assert "quarantined toy/sh020" in some_bad.stdout and "smug" in some_bad.stdout
+    assert pd.read_parquet(ProjectPaths.at(root).shots_table("toy"))["shot"].tolist() == ["sh010"]
+
+    unknown = a2r(root, "--character", "nobody")
+    assert unknown.returncode == 2 and "unknown character 'nobody'" in unknown.stderr and "Traceback" not in unknown.stderr
+    (root / "registry" / "toy.yaml").write_text("character: toy\nfps: 24\nbogus: 1\n")
+    broken = a2r(root)
+    assert broken.returncode == 2 and "toy.yaml:3" in broken.stderr and "Traceback" not in broken.stderr
+
+
+def test_two_ingests_at_once_end_with_a_consistent_table(tmp_path):
+    root = dvc_project(tmp_path / "show")
+    for i in range(6):
+        write_shot(root, f"sh{i:03d}", n_frames=60 + 7 * i, seed=i)
+    command = [sys.executable, "-m", "a2r", "ingest", "--root", str(root), "--character", "toy"]
+    first, second = (subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=a2r_env(root)) for _ in range(2))
+    outputs = [p.communicate(timeout=300) for p in (first, second)]
+    assert [first.returncode, second.returncode] == [0, 0], outputs
+
+    paths = ProjectPaths.at(root)
+    frames = pd.read_parquet(paths.frames_table("toy"))
+    shots = pd.read_parquet(paths.shots_table("toy"))
+    assert shots["shot"].tolist() == [f"sh{i:03d}" for i in range(6)]
+    assert not frames.duplicated(["shot", "frame", "controller"]).any()
+    assert len(frames) == sum(60 + 7 * i for i in range(6)) * frames["controller"].nunique()
+    for shot in shots.itertuples():
+        got = frames.loc[frames["shot"] == shot.shot, "frame"]
+        assert got.min() == shot.start_frame and got.max() == shot.end_frame
