@@ -54,6 +54,9 @@ class Tangent(StrEnum):
     FAST = "fast"
 
 
+_TYPE_CODE = {kind: code for code, kind in enumerate(Tangent)}  # row order used by resolve_tangents
+
+
 class Infinity(StrEnum):
     """How a curve extends before its first and after its last key."""
 
@@ -240,9 +243,6 @@ def resolve_tangents(curve: Curve) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     n = len(keys)
     t = np.array([k.time for k in keys], dtype=float)
     v = np.array([k.value for k in keys], dtype=float)
-    in_types = [k.in_type for k in keys]
-    out_types = [k.out_type for k in keys]
-
     if n == 0:
         empty = np.zeros(0)
         return empty, empty, empty, empty
@@ -267,27 +267,32 @@ def resolve_tangents(curve: Curve) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
         near[:-1] |= close
     auto = _auto_slopes(t, v)
 
-    def side(types: list[Tangent], secant: np.ndarray, plateau_flat: np.ndarray, fixed: list[float]) -> np.ndarray:
-        by_type = {
+    zero = np.zeros(n)
+
+    def side(codes: np.ndarray, secant: np.ndarray, plateau_flat: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+        rows = {
+            Tangent.FIXED: fixed,
             Tangent.LINEAR: secant,
+            Tangent.FLAT: zero,
+            Tangent.STEP: zero,
+            Tangent.STEPNEXT: zero,
             Tangent.SPLINE: spline,
-            Tangent.SLOW: 0.5 * spline,
-            Tangent.FAST: 2.0 * spline,
             Tangent.CLAMPED: np.where(near, 0.0, spline),
             Tangent.PLATEAU: np.where(plateau_flat, 0.0, spline),
             Tangent.AUTO: auto,
+            Tangent.SLOW: 0.5 * spline,
+            Tangent.FAST: 2.0 * spline,
         }
-        slopes = np.zeros(n)
-        for i, kind in enumerate(types):
-            if kind is Tangent.FIXED:
-                slopes[i] = fixed[i]
-            elif kind in by_type:
-                slopes[i] = by_type[kind][i]
-            # flat, step and stepnext sides stay 0
-        return slopes
+        # One row per tangent type in _TYPE_CODE order; each key picks its own type's row.
+        by_type = np.stack([rows[kind] for kind in Tangent])
+        return by_type[codes, np.arange(n)]
 
-    in_slope = side(in_types, secant_prev, _plateau_flat(t, v, outside=False), [_fixed_slope(k.in_tangent) for k in keys])
-    out_slope = side(out_types, secant_next, _plateau_flat(t, v, outside=True), [_fixed_slope(k.out_tangent) for k in keys])
+    in_codes = np.fromiter((_TYPE_CODE[k.in_type] for k in keys), dtype=np.int8, count=n)
+    out_codes = np.fromiter((_TYPE_CODE[k.out_type] for k in keys), dtype=np.int8, count=n)
+    in_fixed = np.array([_fixed_slope(k.in_tangent) if k.in_type is Tangent.FIXED else 0.0 for k in keys])
+    out_fixed = np.array([_fixed_slope(k.out_tangent) if k.out_type is Tangent.FIXED else 0.0 for k in keys])
+    in_slope = side(in_codes, secant_prev, _plateau_flat(t, v, outside=False), in_fixed)
+    out_slope = side(out_codes, secant_next, _plateau_flat(t, v, outside=True), out_fixed)
 
     in_len = span_prev.copy()
     out_len = span_next.copy()

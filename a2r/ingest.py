@@ -167,13 +167,13 @@ def unkeyed_controllers(frames: pd.DataFrame) -> dict[str, str]:
     """
     grouped = frames.groupby("controller", sort=False)
     keyed = grouped["is_key"].any()
-    spread = grouped["value"].max() - grouped["value"].min()
+    low, high = grouped["value"].min(), grouped["value"].max()
     dropped = {}
     for name in keyed.index:
         if not keyed[name]:
             dropped[name] = "no key in any shot"
-        elif spread[name] == 0:
-            dropped[name] = f"constant value {frames.loc[frames['controller'] == name, 'value'].iat[0]:g} in every shot"
+        elif high[name] == low[name]:
+            dropped[name] = f"constant value {low[name]:g} in every shot"
     return dropped
 
 
@@ -231,7 +231,7 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
         "accepted": summary.accepted,
         "quarantined": sorted(p.stem for p in (paths.quarantine / name).glob("*.json")),
         "dropped_controllers": summary.dropped,
-        "controllers": sorted(set(frames["controller"])),
+        "controllers": sorted(frames["controller"].unique().tolist()),
         "frames": summary.frames,
         "controller_frames": summary.controller_frames,
         "table_digest": summary.table_digest,

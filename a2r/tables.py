@@ -109,9 +109,14 @@ def validation_problems(frame: pd.DataFrame, schema: type[pa.DataFrameModel], de
 
 
 def write_parquet(frame: pd.DataFrame, path: Path) -> None:
-    """Write a table atomically (temp file + rename), without the index."""
+    """Write a table atomically (temp file + rename), without the index.
+
+    Only text columns are dictionary-encoded: on float columns a dictionary costs 8x the write
+    time for nothing, since animation values rarely repeat.
+    """
+    text = [c for c in frame.columns if pd.api.types.is_string_dtype(frame[c]) or frame[c].dtype == object]
     with atomic_path(path) as tmp:
-        frame.to_parquet(tmp, index=False)
+        frame.to_parquet(tmp, index=False, compression="zstd", use_dictionary=text)
 
 
 def table_digest(frames: pd.DataFrame, shots: pd.DataFrame) -> str:

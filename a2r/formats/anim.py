@@ -40,6 +40,8 @@ _ANIM_DATA = ("input", "output", "weighted", "inputUnit", "outputUnit", "tangent
               "preInfinity", "postInfinity", "keys")
 _ANGLE_UNITS = ("deg", "rad")
 _FLAG = ("0", "1")
+_FLAG_VALUE = {"0": False, "1": True}
+_TANGENT_BY_WORD = {t.value: t for t in Tangent}
 _KEY_FIELDS = "time value inTangentType outTangentType tanLocked weightLocked breakdown"
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _INDEX = re.compile(r"\d+", re.ASCII)
@@ -113,7 +115,13 @@ def _parse(path: Path, text: str) -> Clip:
 def _items(text: str) -> list[_Item]:
     """Statements and braces; a statement ends at ``;``, at a brace or at the end of its line."""
     items: list[_Item] = []
+    plain = re.compile(r"[^;{}/#]*;?\s*")  # most lines: one statement, no brace or comment
     for line, raw in enumerate(text.split("\n"), 1):
+        if plain.fullmatch(raw):
+            words = raw.rstrip().removesuffix(";").split()
+            if words:
+                items.append(_Item("stmt", tuple(words), line))
+            continue
         words: list[str] = []
         for token in _TOKEN.findall(_COMMENT.split(raw, maxsplit=1)[0]):
             if token not in ";{}":
@@ -250,8 +258,9 @@ def _key(path: Path, item: _Item, fps: float, time_scale: float, angle_unit: str
     if len(fields) < 7:
         raise ParseError(path, line, f"key line has {len(fields)} fields; expected {_KEY_FIELDS}, then inAngle "
                          "inWeight if the in type is fixed, then outAngle outWeight if the out type is fixed")
-    in_type, out_type = (Tangent(_word(path, line, token, "tangent type", [t.value for t in Tangent]))
-                         for token in fields[2:4])
+    in_type, out_type = _TANGENT_BY_WORD.get(fields[2]), _TANGENT_BY_WORD.get(fields[3])
+    if in_type is None or out_type is None:  # name the first bad word and the allowed ones
+        _word(path, line, fields[2] if in_type is None else fields[3], "tangent type", list(_TANGENT_BY_WORD))
     in_fixed, out_fixed = in_type is Tangent.FIXED, out_type is Tangent.FIXED
     expected = 7 + 2 * in_fixed + 2 * out_fixed
     if len(fields) != expected:
@@ -259,8 +268,10 @@ def _key(path: Path, item: _Item, fps: float, time_scale: float, angle_unit: str
         raise ParseError(path, line, f"key line has {len(fields)} fields; expected {expected}: {_KEY_FIELDS}{extra}")
     time = _number(path, line, fields[0], "key time") * time_scale
     value = _number(path, line, fields[1], "key value")
-    flags = [_word(path, line, token, f"{what} flag", _FLAG) == "1"
-             for token, what in zip(fields[4:7], ("tanLocked", "weightLocked", "breakdown"))]
+    flags = [_FLAG_VALUE.get(token) for token in fields[4:7]]
+    if None in flags:
+        bad = flags.index(None)
+        _word(path, line, fields[4 + bad], f"{('tanLocked', 'weightLocked', 'breakdown')[bad]} flag", _FLAG)
     tangent = (fps, angle_unit, weighted)
     return Key(time=time, value=value, in_type=in_type, out_type=out_type,
                in_tangent=_vector(path, line, fields[7], fields[8], "in", *tangent) if in_fixed else None,

@@ -1,0 +1,148 @@
+"""Benchmark of ingest: controller-frames per second and where the time goes. Prints JSON.
+
+Builds a delivery for the ``mira`` rig (every face controller keyed every 2-6 frames with mixed
+tangents, real WAV audio) of at least 200,000 controller-frames, then measures in one run:
+- the pure pipeline, phase by phase (parse curves, decode audio, evaluate per frame, validate
+  with pandera, write the tables), sequentially in this process;
+- the real Prefect flow end to end on the same delivery (ephemeral server start excluded).
+
+Run: ``python bench/ingest.py [--shots 16] [--frames 500] [--workdir DIR]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import soundfile as sf
+import yaml
+
+from a2r.audio_io import load_audio
+from a2r.config import IngestConfig
+from a2r.curves import Clip, Curve, Key, Tangent
+from a2r.env import use_embedded_defaults
+from a2r.extract import controller_frames, extract_shot, face_controllers, frame_range
+from a2r.formats import read_curves, write_curves
+from a2r.ingest import IngestSummary, ProjectPaths, plan_ingest, rebuild_tables, store_outcome
+from a2r.rig import load_character
+from a2r.shots import load_shot_spec
+from a2r.tables import ControllerFrames, validation_problems, write_parquet
+
+HERE = Path(__file__).resolve().parent
+KINDS = (Tangent.AUTO, Tangent.SPLINE, Tangent.FLAT, Tangent.LINEAR, Tangent.CLAMPED)
+
+
+def make_delivery(root: Path, n_shots: int, n_frames: int) -> None:
+    character = load_character(HERE.parent / "registry" / "mira.yaml")
+    (root / "registry").mkdir(parents=True)
+    shutil.copy(HERE.parent / "registry" / "mira.yaml", root / "registry" / "mira.yaml")
+    rng = np.random.default_rng(0)
+    for s in range(n_shots):
+        folder = root / "data" / "shots" / "mira" / f"sh{s:03d}"
+        folder.mkdir(parents=True)
+        curves = {}
+        for name in face_controllers(character):
+            gaps = np.cumsum(rng.integers(2, 7, n_frames // 2))
+            frames = np.unique(np.concatenate([[1], 1 + gaps[gaps < n_frames - 1], [n_frames]]))
+            keys = tuple(Key(float(f), float(rng.uniform(0, 1)), KINDS[i % 5], KINDS[i % 5]) for i, f in enumerate(frames))
+            curves[name] = Curve(keys)
+        write_curves(Clip(character.fps, curves), folder / "curves.anim")
+        t = np.arange(int((n_frames / character.fps + 0.2) * 48000)) / 48000
+        sf.write(folder / "audio.wav", 0.3 * np.sin(2 * np.pi * 200 * t) * (1 + np.sin(3 * t)) / 2, 48000, subtype="PCM_16")
+        (folder / "shot.yaml").write_text(yaml.safe_dump({"emotion": "happy"}))
+
+
+def phases(root: Path) -> dict:
+    """Time each phase of the pure pipeline over the delivery."""
+    paths = ProjectPaths.at(root)
+    character = load_character(paths.registry / "mira.yaml")
+    config = IngestConfig()
+    deliveries = plan_ingest(paths, "mira").extract
+    write_parquet(pd.DataFrame({"warm": [0.0]}), root / "warm-up.parquet")  # import costs are once per process, not per shot
+    timing = dict.fromkeys(("parse", "audio", "evaluate", "validate", "write"), 0.0)
+    total_cf = 0
+    for d in deliveries:
+        t0 = time.perf_counter()
+        clip = read_curves(d.curves)
+        spec = load_shot_spec(d.spec_path)
+        t1 = time.perf_counter()
+        load_audio(d.audio, config.sample_rate)
+        t2 = time.perf_counter()
+        start, end = frame_range(clip, spec)
+        frames = controller_frames(clip, character, d.shot_id, start, end)
+        t3 = time.perf_counter()
+        assert not validation_problems(frames, ControllerFrames)
+        t4 = time.perf_counter()
+        timing["parse"] += t1 - t0
+        timing["audio"] += t2 - t1
+        timing["evaluate"] += t3 - t2
+        timing["validate"] += t4 - t3
+        total_cf += len(frames)
+    # Writing: store every outcome and rebuild the character tables, as the flow does.
+    outcomes = [extract_shot(d, character, config) for d in deliveries]
+    t0 = time.perf_counter()
+    for outcome in outcomes:
+        store_outcome(paths, "mira", outcome)
+    rebuild_tables(paths, character, IngestSummary("mira"))
+    timing["write"] = time.perf_counter() - t0
+    seconds = sum(timing.values())
+    return {
+        "controller_frames": total_cf,
+        "seconds": seconds,
+        "controller_frames_per_second": total_cf / seconds,
+        "share": {k: v / seconds for k, v in timing.items()},
+        "seconds_by_phase": timing,
+    }
+
+
+def flow_run(root: Path) -> dict:
+    """The real Prefect flow, after its ephemeral server is up (that start-up is once per process)."""
+    from prefect.testing.utilities import prefect_test_harness
+
+    from flows.ingest import run_ingest
+
+    shutil.rmtree(root / "data" / "tables", ignore_errors=True)
+    with prefect_test_harness(server_startup_timeout=120):
+        started = time.perf_counter()
+        [summary] = run_ingest(root, "mira", record_versions=False)
+        seconds = time.perf_counter() - started
+    return {"controller_frames": summary.controller_frames, "seconds": seconds, "controller_frames_per_second": summary.controller_frames / seconds}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--shots", type=int, default=16)
+    parser.add_argument("--frames", type=int, default=500)
+    parser.add_argument("--workdir", type=Path, default=None)
+    args = parser.parse_args()
+    root = Path(args.workdir or tempfile.mkdtemp(prefix="a2r-bench-ingest-"))
+    use_embedded_defaults(root)
+    started = time.perf_counter()
+    make_delivery(root, args.shots, args.frames)
+    built = time.perf_counter() - started
+    pure = phases(root)
+    report = {
+        "benchmark": "ingest",
+        "shots": args.shots,
+        "frames_per_shot": args.frames,
+        "delivery_build_seconds": built,
+        "pipeline": pure,
+        "flow": flow_run(root),
+        "goal_controller_frames_per_second": 500_000,
+    }
+    json.dump(report, sys.stdout, indent=1)
+    sys.stdout.write("\n")
+    if args.workdir is None:
+        shutil.rmtree(root, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
