@@ -36,6 +36,7 @@ demo: setup
 
 bench: setup
 	$(BIN)/python bench/curves.py
+	$(BIN)/python bench/ingest.py
 
 clean:
 	rm -rf .a2r .pytest_cache .hypothesis

@@ -17,6 +17,8 @@ def use_embedded_defaults(root: str | Path) -> None:
         "PREFECT_HOME": str(state / "prefect"),
         # Prefect's telemetry writes to the same SQLite file and trips "database is locked".
         "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+        # The default 20 s is too short for a 2-core laptop starting two ingests at once.
+        "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "120",
         "MLFLOW_DISABLE_TELEMETRY": "true",
         "DVC_NO_ANALYTICS": "1",
         "NUMBA_CACHE_DIR": str(state / "numba-cache"),

@@ -54,7 +54,7 @@ def test_two_ingests_at_once_end_with_a_consistent_table(tmp_path):
     command = [sys.executable, "-m", "a2r", "ingest", "--root", str(root), "--character", "toy"]
     first, second = (subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=a2r_env(root)) for _ in range(2))
     outputs = [p.communicate(timeout=300) for p in (first, second)]
-    assert [first.returncode, second.returncode] == [0, 0], outputs
+    assert [first.returncode, second.returncode] == [0, 0], [err[-2000:] for _, err in outputs]
 
     paths = ProjectPaths.at(root)
     frames = pd.read_parquet(paths.frames_table("toy"))
