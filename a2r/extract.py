@@ -187,6 +187,7 @@ def extract_shot(delivery: Delivery, character: Character, config: IngestConfig)
         "audio_sample_rate": int(audio.info.sample_rate),
         "audio_channels": int(audio.info.channels),
         "audio_offset_s": float(spec.audio_offset_s),
+        "holdout": bool(spec.holdout),
         "curves_path": delivery.curves.relative_to(root.parent).as_posix(),
         "phones_path": delivery.phones.relative_to(root.parent).as_posix() if delivery.phones else None,
         "n_keys": int(frames["is_key"].sum()),

@@ -205,7 +205,7 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
     records = sorted((json.loads(p.read_text(encoding="utf-8")) for p in (paths.tables / name / "shots").glob("*.json")), key=lambda r: r["shot"])
     summary.accepted = [r["shot"] for r in records]
     columns = ["shot", "fps", "start_frame", "end_frame", "n_frames", *emotion_columns(character.emotions)]
-    rest = ["audio_path", "audio_sha256", "audio_seconds", "audio_sample_rate", "audio_channels", "audio_offset_s", "curves_path", "phones_path", "n_keys", "content_sha256"]
+    rest = ["audio_path", "audio_sha256", "audio_seconds", "audio_sample_rate", "audio_channels", "audio_offset_s", "holdout", "curves_path", "phones_path", "n_keys", "content_sha256"]
     shots = pd.DataFrame(records, columns=columns + rest)
     for column in ("start_frame", "end_frame", "n_frames", "audio_sample_rate", "audio_channels", "n_keys"):
         shots[column] = shots[column].astype(np.int64)

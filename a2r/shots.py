@@ -98,6 +98,8 @@ class ShotSpec(_Model):
     """The shot's first frame, when it is not the first key."""
     audio_offset_s: float = _Field(default=0.0, ge=0, allow_inf_nan=False)
     """Seconds of audio before the animation's first frame."""
+    holdout: bool = False
+    """A held-out shot (a pick-up line): evaluated on, never trained on."""
 
     @field_validator("emotion", mode="wrap")
     @classmethod

@@ -73,6 +73,7 @@ class Shots(pa.DataFrameModel):
     audio_sample_rate: Series[np.int64] = pa.Field(gt=0)
     audio_channels: Series[np.int64] = pa.Field(gt=0)
     audio_offset_s: Series[float] = pa.Field(ge=0)
+    holdout: Series[bool]
     curves_path: Series[str]
     phones_path: Series[str] = pa.Field(nullable=True)
     n_keys: Series[np.int64] = pa.Field(ge=0)

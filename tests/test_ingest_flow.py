@@ -34,7 +34,8 @@ def project(tmp_path: Path) -> Path:
     root = dvc_project(tmp_path / "show")
     write_shot(root, "sh010", n_frames=40, seed=1, fmt="anim", emotion="happy")
     write_shot(root, "sh020", n_frames=52, seed=2, fmt="ma", emotion={"sad": 0.7, "neutral": 0.3})
-    write_shot(root, "sh030", n_frames=36, seed=3, fmt="json", emotion="neutral")
+    pickup = write_shot(root, "sh030", n_frames=36, seed=3, fmt="json", emotion="neutral")
+    (pickup / "shot.yaml").write_text("emotion: neutral\nholdout: true\n")  # a held-out pick-up line
     return root
 
 
@@ -53,6 +54,7 @@ def test_ingest_versions_the_data_and_only_redoes_what_changed(project, prefect_
     assert sorted(frames["controller"].unique()) == sorted(KEYED)  # head_ctl is unused, two dropped
     assert len(frames) == (40 + 52 + 36) * len(KEYED) == summary.controller_frames
     assert shots.loc["sh020", "emotion_sad"] == pytest.approx(0.7) and shots.loc["sh010", "emotion_happy"] == 1.0
+    assert shots["holdout"].tolist() == [False, False, True]
     # Values are the curves evaluated at each frame, keys flagged with their slopes.
     clip = read_curves(paths.shots / "toy" / "sh020" / "curves.ma")
     jaw = frames[(frames["shot"] == "sh020") & (frames["controller"] == "jaw_ctl.open")]

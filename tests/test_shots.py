@@ -426,7 +426,7 @@ def test_emotion_weights_reject_negative_and_all_zero(tmp_path):
 def test_spec_unknown_key_has_its_line(tmp_path):
     error = _spec_error(tmp_path, "emotion: happy\n\nfsp: 24\n")
     assert (error.line, error.path.name) == (3, "shot.yaml")
-    assert error.message.startswith("fsp: unknown key 'fsp' (allowed: emotion, fps, start_frame, audio_offset_s)")
+    assert error.message.startswith("fsp: unknown key 'fsp' (allowed: emotion, fps, start_frame, audio_offset_s, holdout)")
     assert "did you mean 'fps'?" in error.message
     assert str(error).startswith("shot.yaml:3: fsp: unknown key")
 
