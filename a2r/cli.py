@@ -162,3 +162,42 @@ def ingest(
                 console.print(f"note {s.character}/{shot_id}: {note}", markup=False, highlight=False)
     if any(s.quarantined for s in summaries):
         raise typer.Exit(EXIT_QUARANTINED)
+
+
+@app.command("demo-show")
+def demo_show(
+    out: Annotated[Path, typer.Option(help="Deliveries folder to write (data/shots of a project).")] = Path("data/shots"),
+    size: Annotated[str, typer.Option(help="small (about 3,000 frames per character) or paper (about 9,500).")] = "small",
+    seed: Annotated[int, typer.Option(help="The same seed gives byte-identical deliveries.")] = 0,
+    root: Annotated[Path, typer.Option(help="Project folder holding registry/ (mira and bolt).")] = Path("."),
+    pictures: Annotated[Path, typer.Option(help="Where the PNG of each character goes.")] = Path(".a2r/demo-show"),
+) -> None:
+    """Generate the demo show: dialogue spoken by espeak-ng, animated in the house style, delivered as shots."""
+    import time
+
+    from a2r.demo.show import SIZES, generate_show, lines_in_show
+    from a2r.progress import progress_bar
+    from a2r.rig import RegistryError, load_registry
+
+    if size not in SIZES:
+        _fail(f"unknown size {size!r}; expected one of {', '.join(SIZES)}")
+    try:
+        registry = load_registry(root / "registry")
+    except RegistryError as exc:
+        _fail(str(exc))
+    missing = [name for name in ("mira", "bolt") if name not in registry]
+    if missing:
+        _fail(f"the registry in {root / 'registry'} has no {', '.join(missing)}: the demo show needs both")
+    started = time.perf_counter()
+    with progress_bar(lines_in_show(size, seed), "demo show") as advance:
+        shows = generate_show(out, registry, size, seed, pictures, on_line=lambda line: advance())
+    table = Table(title=f"demo show ({size}, seed {seed}) in {time.perf_counter() - started:.1f} s")
+    for column in ("character", "shots", "held out", "frames", "keys/s (median)", "bilabials closed", "lead (frames)", "blinks in >4 s shots", "picture"):
+        table.add_column(column, justify="left" if column in ("character", "picture") else "right")
+    for s in shows:
+        st = s.stats
+        table.add_row(
+            s.character, str(s.shots), str(s.holdout), f"{s.frames:,}", f"{st['keys_per_second_median']:.1f}",
+            f"{st['bilabial_closed_share']:.0%}", f"{st['mean_lead_frames']:.1f}", f"{st['shots_over_4s_with_blinks']:.0%}", str(s.picture),
+        )
+    console.print(table)

@@ -37,3 +37,41 @@ def plot_reduction(original: Clip, reduced: Clip, path: str | Path, max_curves: 
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
+
+
+def plot_performance(
+    samples: np.ndarray,
+    sample_rate: int,
+    phones: list[tuple[float, float, str]],
+    clip: Clip,
+    controllers: list[str],
+    start_frame: float,
+    path: str | Path,
+    title: str,
+) -> None:
+    """Waveform with its phones on top, then the keyed curves of a few controllers (dots at keys)."""
+    fps = clip.fps
+    fig, axes = plt.subplots(len(controllers) + 1, 1, figsize=(11, 1.5 * len(controllers) + 2.2), sharex=True)
+    seconds = np.arange(len(samples)) / sample_rate
+    axes[0].plot(seconds, samples, color="0.35", lw=0.5)
+    for i, (start, end, phone) in enumerate(phones):
+        if phone == "SIL":
+            continue
+        axes[0].axvspan(start, end, color="tab:blue" if phone[0] in "PBM" else "0.9", alpha=0.25 if i % 2 else 0.4, lw=0)
+        axes[0].text((start + end) / 2, 0.92, phone, ha="center", va="top", fontsize=6, transform=axes[0].get_xaxis_transform())
+    axes[0].set_ylabel("audio", rotation=0, ha="right", fontsize=8)
+    axes[0].set_title(title, fontsize=10)
+    for ax, name in zip(axes[1:], controllers):
+        curve = clip.curves.get(name)
+        if curve is None or not curve.keys:
+            ax.text(0.5, 0.5, f"{name}: never keyed", transform=ax.transAxes, ha="center", fontsize=8, color="0.5")
+        else:
+            frames = np.linspace(curve.keys[0].time, curve.keys[-1].time, int((curve.keys[-1].time - curve.keys[0].time) * 4) + 1)
+            ax.plot((frames - start_frame) / fps, curve.sample(frames), color="tab:orange", lw=1.3)
+            ax.plot((curve.times - start_frame) / fps, curve.values, "o", color="tab:orange", ms=2.5)
+        ax.set_ylabel(name, rotation=0, ha="right", fontsize=8)
+    axes[-1].set_xlabel("seconds (blue: bilabials; dots: keys)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)

@@ -20,7 +20,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import soundfile as sf
 import yaml
 
@@ -65,7 +64,9 @@ def phases(root: Path) -> dict:
     character = load_character(paths.registry / "mira.yaml")
     config = IngestConfig()
     deliveries = plan_ingest(paths, "mira").extract
-    write_parquet(pd.DataFrame({"warm": [0.0]}), root / "warm-up.parquet")  # import costs are once per process, not per shot
+    # Imports and first-call set-up happen once per process, not per shot: warm up on one shot.
+    warm = extract_shot(deliveries[0], character, config)
+    write_parquet(warm.frames, root / "warm-up.parquet")
     timing = dict.fromkeys(("parse", "audio", "evaluate", "validate", "write"), 0.0)
     total_cf = 0
     for d in deliveries:
