@@ -1,0 +1,1 @@
+"""The demo show: a generated, reproducible show to train on."""

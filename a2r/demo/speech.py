@@ -1,0 +1,544 @@
+"""Synthetic dialogue for the demo show: espeak-ng audio with exact, timed ARPAbet phones.
+
+espeak-ng comes from the PyPI wheel ``espeakng-loader``, which ships ``libespeak-ng`` (1.52) and
+its ``espeak-ng-data``; no system package is needed. The library is driven through ``ctypes`` in
+synchronous mode with phoneme events switched on, so one ``espeak_Synth`` call hands a callback
+both the int16 samples and an ``espeakEVENT_PHONEME`` event per phoneme whose ``sample`` field is
+the index, counted from the start of the utterance, of the sample where that phoneme starts. The
+phone timing is therefore exact, not forced-aligned.
+
+Rate, pitch, pitch range and volume are set per utterance (:class:`Prosody`); emotions move them
+the way actors do (:data:`EMOTION_PROSODY`, :func:`prosody_for`). espeak's English phoneme
+mnemonics (``'I``, ``,aI``, ``a#``, ``@L``, ``n-``, ``_:`` ...) become ARPAbet with a stress digit on
+vowels (:func:`to_arpabet`); a mnemonic without a mapping raises :class:`ValueError` naming it.
+
+The library keeps synthesis state in statics that no API call resets (pitch flutter phase,
+gain control, cycle counters), so a long-lived instance speaks the same line slightly
+differently each time. Each utterance is therefore synthesised by a freshly loaded instance (a
+private copy of the library, loaded and unloaded around the call: a few milliseconds), with its
+random generators seeded; calls are serialised by a module lock, as the library is not
+thread-safe. The same text, voice and prosody always give identical samples.
+"""
+
+from __future__ import annotations
+
+import _ctypes
+import atexit
+import ctypes
+import os
+import shutil
+import tempfile
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+__all__ = [
+    "EMOTION_PROSODY",
+    "EMOTIONS",
+    "Phone",
+    "Prosody",
+    "SAMPLE_RATE",
+    "Utterance",
+    "espeak_info",
+    "espeak_phonemes",
+    "prosody_for",
+    "synthesize",
+    "to_arpabet",
+]
+
+#: espeak-ng's output rate (the wheel's 1.52 synthesises at 22050 Hz; checked at initialisation).
+SAMPLE_RATE = 22050
+
+#: Limits espeak accepts for each parameter (rate in words per minute).
+_LIMITS = {"rate": (80, 450), "pitch": (0, 100), "range": (0, 100), "volume": (0, 200)}
+
+
+# --------------------------------------------------------------------------------------------
+# Prosody and emotion
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Prosody:
+    """espeak's per-utterance speech parameters.
+
+    ``rate`` in words per minute (80-450), ``pitch`` base pitch (0-100), ``range`` pitch range
+    (0-100, 0 is monotone), ``volume`` amplitude (0-200, 100 is normal).
+    """
+
+    rate: int = 170
+    pitch: int = 50
+    range: int = 50
+    volume: int = 100
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise TypeError(f"Prosody.{f.name} must be an int, got {value!r}")
+            lo, hi = _LIMITS[f.name]
+            if not lo <= value <= hi:
+                raise ValueError(f"Prosody.{f.name}={value} is outside espeak's range {lo}-{hi}")
+            object.__setattr__(self, f.name, int(value))
+
+
+#: How each emotion moves the neutral prosody, the way actors play it. Each entry is the prosody
+#: of that emotion played fully from the neutral default; :func:`prosody_for` applies the
+#: difference to any base (rate as a ratio, the others as offsets).
+EMOTION_PROSODY: dict[str, Prosody] = {
+    # the default delivery
+    "neutral": Prosody(rate=170, pitch=50, range=50, volume=100),
+    # a bit faster and higher, livelier melody, a touch louder
+    "happy": Prosody(rate=185, pitch=62, range=72, volume=110),
+    # slower and lower, flat (narrow range), softer
+    "sad": Prosody(rate=128, pitch=34, range=22, volume=72),
+    # louder and faster, lower pitch, wide range
+    "angry": Prosody(rate=198, pitch=38, range=78, volume=150),
+    # much wider range and higher, a little louder
+    "surprised": Prosody(rate=178, pitch=72, range=96, volume=118),
+    # faster, higher, narrow (tense) range, softer
+    "fearful": Prosody(rate=205, pitch=68, range=28, volume=80),
+}
+
+#: The emotion labels the demo show knows, in a stable order.
+EMOTIONS: tuple[str, ...] = tuple(EMOTION_PROSODY)
+
+
+def prosody_for(weights: dict[str, float], base: Prosody = Prosody()) -> Prosody:
+    """The prosody for a weighted mix of emotions (``{"happy": 0.7, "surprised": 0.3}``).
+
+    Each emotion's change from neutral is mixed by its weight and applied to ``base``: the rate as
+    a ratio (so a sad line is slower by the same proportion at any base rate), pitch, range and
+    volume as offsets. Weights should sum to 1; positive weights that do not are normalised. An
+    empty mix (or all weights zero) returns ``base``. Results are rounded and clipped to espeak's
+    ranges. Unknown emotions and negative or non-finite weights raise :class:`ValueError`.
+    """
+    unknown = sorted(set(weights) - set(EMOTION_PROSODY))
+    if unknown:
+        raise ValueError(f"unknown emotion(s) {unknown}; known: {list(EMOTIONS)}")
+    w = {k: float(v) for k, v in weights.items()}
+    bad = {k: v for k, v in w.items() if not np.isfinite(v) or v < 0}
+    if bad:
+        raise ValueError(f"emotion weights must be finite and >= 0, got {bad}")
+    total = sum(w.values())
+    if total <= 0:
+        return base
+    neutral = EMOTION_PROSODY["neutral"]
+    log_ratio = 0.0
+    offsets = {"pitch": 0.0, "range": 0.0, "volume": 0.0}
+    for emotion, weight in w.items():
+        share = weight / total
+        target = EMOTION_PROSODY[emotion]
+        log_ratio += share * float(np.log(target.rate / neutral.rate))
+        for name in offsets:
+            offsets[name] += share * (getattr(target, name) - getattr(neutral, name))
+
+    def clip(name: str, value: float) -> int:
+        lo, hi = _LIMITS[name]
+        return int(min(hi, max(lo, round(value))))
+
+    return Prosody(
+        rate=clip("rate", base.rate * float(np.exp(log_ratio))),
+        pitch=clip("pitch", base.pitch + offsets["pitch"]),
+        range=clip("range", base.range + offsets["range"]),
+        volume=clip("volume", base.volume + offsets["volume"]),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# espeak phoneme mnemonics -> ARPAbet
+# --------------------------------------------------------------------------------------------
+
+_ARPABET_VOWELS = frozenset("AA AE AH AO AW AY EH ER EY IH IY OW OY UH UW".split())
+
+#: espeak English vowels (tables en, en-us and the other English accents, plus the base table's
+#: syllabic consonants) -> ARPAbet. The first vowel takes the stress digit, later ones 0.
+_VOWELS: dict[str, tuple[str, ...]] = {
+    # schwa and strut
+    "@": ("AH",), "@#": ("AH",), "@-": ("AH",), "@2": ("AH",), "@5": ("AH",),
+    "a#": ("AH",), "a#2": ("AH",), "V": ("AH",),
+    # r-coloured schwa / nurse
+    "3": ("ER",), "3:": ("ER",), "IR": ("ER",), "VR": ("ER",),
+    # trap / bath
+    "a": ("AE",), "a2": ("AE",), "a/": ("AE",), "aa": ("AE",),
+    # lot / palm / thought
+    "A:": ("AA",), "A#": ("AA",), "A~": ("AA",), "0": ("AA",), "0#": ("AA",), "02": ("AA",),
+    "O": ("AO",), "O:": ("AO",), "O2": ("AO",), "O~": ("AO",),
+    # dress
+    "E": ("EH",), "E#": ("EH",), "E2": ("EH",), "e": ("EH",), "e#": ("EH",),
+    # kit / fleece (``i`` is the happY vowel)
+    "I": ("IH",), "I#": ("IH",), "I2": ("IH",), "I2#": ("IH",),
+    "i": ("IY",), "i:": ("IY",),
+    # foot / goose
+    "U": ("UH",), "u": ("UW",), "u:": ("UW",),
+    # diphthongs and long monophthongs of the Scottish and Welsh accents
+    "eI": ("EY",), "e:": ("EY",), "aI": ("AY",), "aI2": ("AY",), "OI": ("OY",), "aU": ("AW",),
+    "oU": ("OW",), "oU#": ("OW",), "o": ("OW",), "o:": ("OW",),
+    # centring and r-coloured diphthongs
+    "A@": ("AA", "R"), "e@": ("EH", "R"), "i@3": ("IH", "R"), "i@": ("IY", "AH"),
+    "O@": ("AO", "R"), "o@": ("AO", "R"), "U@": ("UH", "R"),
+    "aI@": ("AY", "ER"), "aI3": ("AY", "ER"), "aU@": ("AW", "ER"),
+    # syllabic consonants: bottle, button, rhythm
+    "@L": ("AH", "L"), "l-": ("AH", "L"), "n-": ("AH", "N"), "m-": ("AH", "M"), "N-": ("AH", "NG"),
+    "r-": ("R",),  # in the English tables a linking r, not a syllabic one
+}
+
+_CONSONANTS: dict[str, str] = {
+    "p": "P", "b": "B", "t": "T", "t#": "T", "t2": "T", "t[": "T", "?": "T",
+    "d": "D", "d#": "D", "d[": "D", "k": "K", "c": "K", "q": "K", "x": "K", "g": "G",
+    "f": "F", "v": "V", "v#": "V", "T": "TH", "D": "DH",
+    "s": "S", "z": "Z", "z#": "Z", "z/2": "Z", "S": "SH", "Z": "ZH",
+    "h": "HH", "C": "HH", "X": "HH",
+    "tS": "CH", "dZ": "JH",
+    "m": "M", "n": "N", "N": "NG",
+    "l": "L", "l/": "L", "l/2": "L", "l/3": "L", "l#": "L", "L": "L",
+    "r": "R", "r/": "R", "R": "R", "R2": "R", "R3": "R",
+    "w": "W", "w#": "W", "j": "Y",
+}
+
+#: Pause mnemonics (the base table's).
+_PAUSES = frozenset({"_", "_:", "_!", "_|", "_::", "_;_", "_^_", "_X1", "||"})
+
+#: Mnemonics with no ARPAbet phone of their own: ``;`` is the palatal on-glide espeak puts in a
+#: hiatus (``piano`` = ``p i ; 'a n oU``, ``Leon``, ``Theo``), which CMU-style ARPAbet does not
+#: write (P IY0 AE1 N OW0). It maps to no phone and its few milliseconds join the phone before.
+_SILENT = frozenset({";"})
+
+_STRESS_MARKS = {"'": "1", ",": "2", "%": "0", "=": "0"}
+
+
+def to_arpabet(mnemonic: str) -> list[str]:
+    """ARPAbet phone(s) for one espeak English phoneme mnemonic, as espeak's events name them.
+
+    A leading ``'`` (primary stress) gives vowels the digit 1, ``,`` (secondary) 2, and an
+    unmarked vowel 0: ``'I`` -> ``["IH1"]``, ``,aI`` -> ``["AY2"]``, ``a#`` -> ``["AH0"]``,
+    ``'e@`` -> ``["EH1", "R"]``, ``@L`` -> ``["AH0", "L"]``, ``n-`` -> ``["AH0", "N"]``. Consonants are plain (``T`` ->
+    ``["TH"]``, ``tS`` -> ``["CH"]``); pauses (``_:``, ``_``, ``_!``, ``||`` ...) are ``["SIL"]``.
+    The hiatus glide ``;`` (``piano``: ``p i ; 'a n oU``) is a transition, not a pause: it gives
+    ``[]`` and its time goes to the phone before it. Raises :class:`ValueError` naming any mnemonic without a mapping.
+    """
+    core = mnemonic.strip().rstrip("\x00")
+    stress = "0"
+    while core and core[0] in _STRESS_MARKS:
+        mark = _STRESS_MARKS[core[0]]
+        if mark == "1" or (mark == "2" and stress == "0"):
+            stress = mark
+        core = core[1:]
+    if not core:
+        raise ValueError(f"no ARPAbet mapping for espeak phoneme mnemonic {mnemonic!r}")
+    if core in _PAUSES or core.startswith("_"):
+        return ["SIL"]
+    if core in _SILENT:
+        return []
+    if core in _VOWELS:
+        out, first = [], True
+        for phone in _VOWELS[core]:
+            if phone in _ARPABET_VOWELS:
+                out.append(phone + (stress if first else "0"))
+                first = False
+            else:
+                out.append(phone)
+        return out
+    if core in _CONSONANTS:
+        return [_CONSONANTS[core]]
+    raise ValueError(f"no ARPAbet mapping for espeak phoneme mnemonic {mnemonic!r}")
+
+
+# --------------------------------------------------------------------------------------------
+# The espeak-ng library (ctypes)
+# --------------------------------------------------------------------------------------------
+
+_AUDIO_OUTPUT_SYNCHRONOUS = 2
+_INITIALIZE_PHONEME_EVENTS = 0x0001
+_POS_CHARACTER = 1
+_CHARS_UTF8 = 1
+_EE_OK = 0
+_EVENT_LIST_TERMINATED = 0
+_EVENT_PHONEME = 7
+_RATE, _VOLUME, _PITCH, _RANGE, _WORDGAP = 1, 2, 3, 4, 7
+
+
+class _EventId(ctypes.Union):
+    _fields_ = [
+        ("number", ctypes.c_int),  # WORD and SENTENCE events
+        ("name", ctypes.c_char_p),  # MARK and PLAY events
+        ("string", ctypes.c_char * 8),  # PHONEME events: the mnemonic, NUL-terminated unless 8 long
+    ]
+
+
+class _Event(ctypes.Structure):
+    """``espeak_EVENT`` of speak_lib.h (API revision 12, espeak-ng 1.52): 40 bytes on LP64."""
+
+    _fields_ = [
+        ("type", ctypes.c_int),  # espeak_EVENT_TYPE
+        ("unique_identifier", ctypes.c_uint),
+        ("text_position", ctypes.c_int),
+        ("length", ctypes.c_int),
+        ("audio_position", ctypes.c_int),  # ms
+        ("sample", ctypes.c_int),  # sample index from the start of the utterance
+        ("user_data", ctypes.c_void_p),
+        ("id", _EventId),
+    ]
+
+
+_SynthCallback = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_short), ctypes.c_int, ctypes.POINTER(_Event))
+
+_LOCK = threading.RLock()
+_private_copy: str | None = None  # this process's own copy of libespeak-ng (see _library_copy)
+_callback_ref = _SynthCallback(lambda wav, n, events: _on_synth(wav, n, events))
+_chunks: list[bytes] = []
+_events: list[tuple[int, str]] = []
+_callback_error: list[BaseException] = []
+_RAND_SEED = 1
+
+
+def _on_synth(wav, numsamples, events) -> int:  # called by espeak, under _LOCK
+    try:
+        if wav and numsamples > 0:
+            _chunks.append(ctypes.string_at(wav, numsamples * ctypes.sizeof(ctypes.c_short)))
+        if events:
+            i = 0
+            while events[i].type != _EVENT_LIST_TERMINATED:
+                ev = events[i]
+                if ev.type == _EVENT_PHONEME:
+                    name = bytes(ev.id.string).split(b"\x00", 1)[0].decode("utf-8", "replace")
+                    _events.append((int(ev.sample), name))
+                i += 1
+        return 0
+    except BaseException as exc:  # an exception cannot cross into C: keep it, abort synthesis
+        _callback_error.append(exc)
+        return 1
+
+
+def _wheel_paths() -> tuple[str, str]:
+    """(library, data directory) of the ``espeakng-loader`` wheel."""
+    try:
+        import espeakng_loader
+    except ImportError as exc:  # pragma: no cover - a declared dependency
+        raise RuntimeError("the demo show's speech needs the 'espeakng-loader' package") from exc
+    return espeakng_loader.get_library_path(), espeakng_loader.get_data_path()
+
+
+def _library_copy() -> str:
+    """Path of this process's private copy of libespeak-ng (made once; removed at exit).
+
+    A copy has its own inode, so the dynamic loader maps it apart from any libespeak-ng another
+    package has loaded, and closing our handle really unloads it.
+    """
+    global _private_copy
+    if _private_copy is None:
+        source, _ = _wheel_paths()
+        folder = tempfile.mkdtemp(prefix="a2r-espeak-")
+        atexit.register(shutil.rmtree, folder, True)
+        target = os.path.join(folder, "libespeak-ng-a2r" + os.path.splitext(source)[1])
+        shutil.copyfile(source, target)
+        _private_copy = target
+    return _private_copy
+
+
+def _declare(lib: ctypes.CDLL) -> None:
+    lib.espeak_Initialize.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_char_p, ctypes.c_int]
+    lib.espeak_Initialize.restype = ctypes.c_int
+    lib.espeak_SetSynthCallback.argtypes = [_SynthCallback]
+    lib.espeak_SetSynthCallback.restype = None
+    lib.espeak_SetVoiceByName.argtypes = [ctypes.c_char_p]
+    lib.espeak_SetVoiceByName.restype = ctypes.c_int
+    lib.espeak_SetParameter.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int]
+    lib.espeak_SetParameter.restype = ctypes.c_int
+    lib.espeak_Synth.argtypes = [
+        ctypes.c_void_p, ctypes.c_size_t, ctypes.c_uint, ctypes.c_int, ctypes.c_uint, ctypes.c_uint,
+        ctypes.POINTER(ctypes.c_uint), ctypes.c_void_p,
+    ]
+    lib.espeak_Synth.restype = ctypes.c_int
+    lib.espeak_Info.argtypes = [ctypes.POINTER(ctypes.c_char_p)]
+    lib.espeak_Info.restype = ctypes.c_char_p
+    lib.espeak_Terminate.argtypes = []
+    lib.espeak_Terminate.restype = ctypes.c_int
+    if hasattr(lib, "espeak_ng_SetRandSeed"):  # 1.52 has it; a fresh instance is seeded anyway
+        lib.espeak_ng_SetRandSeed.argtypes = [ctypes.c_long]
+        lib.espeak_ng_SetRandSeed.restype = ctypes.c_int
+
+
+@contextmanager
+def _fresh_library() -> Iterator[ctypes.CDLL]:
+    """A freshly loaded, initialised libespeak-ng, unloaded on exit (call with _LOCK held).
+
+    espeak-ng keeps synthesis state in function statics that no API resets (among them the
+    pitch-flutter phase, the automatic gain and the glottal cycle counter), so one long-lived
+    instance gives different samples, and phone lengths differing by a pitch period or so, each
+    time the same line is spoken. Loading the library afresh for each utterance
+    (a few milliseconds) starts every synthesis from the same state. Voices with breath noise
+    draw on the C library's ``rand()``, which is seeded here too.
+    """
+    global _private_copy
+    path = _library_copy()
+    wheel_library, data_path = _wheel_paths()
+    try:
+        lib = ctypes.CDLL(path)
+    except OSError:
+        if path == wheel_library:
+            raise
+        # a temporary folder mounted noexec: load the wheel's own file (still unloaded after
+        # each utterance, so still fresh, unless something else in the process holds it open)
+        _private_copy = path = wheel_library
+        lib = ctypes.CDLL(path)
+    try:
+        _declare(lib)
+        rate = lib.espeak_Initialize(_AUDIO_OUTPUT_SYNCHRONOUS, 0, data_path.encode(), _INITIALIZE_PHONEME_EVENTS)
+        if rate != SAMPLE_RATE:
+            raise RuntimeError(f"espeak_Initialize returned {rate} (expected a {SAMPLE_RATE} Hz sample rate)")
+        lib.espeak_SetSynthCallback(_callback_ref)
+        if hasattr(lib, "espeak_ng_SetRandSeed"):
+            lib.espeak_ng_SetRandSeed(_RAND_SEED)
+        _libc_srand(_RAND_SEED)
+        try:
+            yield lib
+        finally:
+            lib.espeak_Terminate()
+    finally:
+        handle = lib._handle
+        del lib
+        _dlclose(handle)
+
+
+def _libc_srand(seed: int) -> None:
+    """Seed the C library's ``rand()`` (espeak's breath noise); POSIX only."""
+    if os.name == "posix":
+        ctypes.CDLL(None).srand(ctypes.c_uint(seed))
+
+
+def _dlclose(handle: int) -> None:
+    close = getattr(_ctypes, "dlclose", None) or getattr(_ctypes, "FreeLibrary")
+    close(handle)
+
+
+def espeak_info() -> dict[str, str]:
+    """espeak-ng's version and the data directory it loads (``{"version", "data_path"}``)."""
+    with _LOCK, _fresh_library() as lib:
+        path = ctypes.c_char_p()
+        version = lib.espeak_Info(ctypes.byref(path))
+        return {"version": (version or b"").decode(), "data_path": (path.value or b"").decode()}
+
+
+def _synth_raw(text: str, voice: str, prosody: Prosody) -> tuple[np.ndarray, list[tuple[int, str]]]:
+    """int16 samples and (sample index, mnemonic) phoneme events for one utterance."""
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError("text to synthesise must be a non-empty string")
+    if not isinstance(voice, str) or not voice.strip():
+        raise ValueError("voice must be a non-empty espeak voice name such as 'en-us' or 'en-us+f3'")
+    encoded = text.encode("utf-8") + b"\x00"
+    with _LOCK, _fresh_library() as lib:
+        if lib.espeak_SetVoiceByName(voice.encode("utf-8")) != _EE_OK:
+            raise ValueError(f"espeak-ng has no voice {voice!r} (try 'en-us', 'en-us+f3', 'en+m3')")
+        for param, value in (
+            (_RATE, prosody.rate),
+            (_VOLUME, prosody.volume),
+            (_PITCH, prosody.pitch),
+            (_RANGE, prosody.range),
+            (_WORDGAP, 0),
+        ):
+            if lib.espeak_SetParameter(param, value, 0) != _EE_OK:
+                raise RuntimeError(f"espeak_SetParameter({param}, {value}) failed")
+        _chunks.clear()
+        _events.clear()
+        _callback_error.clear()
+        try:
+            status = lib.espeak_Synth(encoded, len(encoded), 0, _POS_CHARACTER, 0, _CHARS_UTF8, None, None)
+            if _callback_error:
+                raise RuntimeError("espeak synth callback failed") from _callback_error[0]
+            if status != _EE_OK:
+                raise RuntimeError(f"espeak_Synth failed with status {status}")
+            samples = np.frombuffer(b"".join(_chunks), dtype=np.int16).copy()
+            events = list(_events)
+        finally:
+            _chunks.clear()
+            _events.clear()
+            _callback_error.clear()
+    return samples, events
+
+
+def espeak_phonemes(text: str, voice: str = "en-us", prosody: Prosody = Prosody()) -> list[tuple[int, str]]:
+    """espeak's raw phoneme events for ``text``: (start sample, mnemonic) pairs, in order."""
+    return _synth_raw(text, voice, prosody)[1]
+
+
+# --------------------------------------------------------------------------------------------
+# Utterances
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Phone:
+    """One timed phone: ``start``/``end`` in seconds; ARPAbet (vowels with a stress digit) or SIL."""
+
+    start: float
+    end: float
+    phone: str
+
+
+@dataclass(frozen=True, eq=False)
+class Utterance:
+    """A synthesised line: mono float32 samples in [-1, 1] and phones that tile its duration."""
+
+    samples: np.ndarray
+    sample_rate: int
+    phones: tuple[Phone, ...]
+    text: str
+    voice: str
+
+    @property
+    def duration_s(self) -> float:
+        return len(self.samples) / self.sample_rate
+
+
+def _timed_phones(events: list[tuple[int, str]], n_samples: int) -> list[tuple[int, int, str]]:
+    """(start sample, end sample, ARPAbet) spans tiling [0, n_samples)."""
+    spans: list[tuple[int, int, str]] = []
+    events = sorted(events, key=lambda e: e[0])  # stable: keeps espeak's order at equal samples
+    for i, (start, mnemonic) in enumerate(events):
+        parts = to_arpabet(mnemonic)
+        start = min(max(start, 0), n_samples)
+        end = events[i + 1][0] if i + 1 < len(events) else n_samples
+        end = min(max(end, start), n_samples)
+        # a mnemonic that expands to several phones shares its span evenly
+        bounds = np.linspace(start, end, len(parts) + 1).round().astype(int)
+        spans.extend((int(a), int(b), p) for a, b, p in zip(bounds[:-1], bounds[1:], parts))
+    if not spans:
+        return [(0, n_samples, "SIL")] if n_samples else []
+    if spans[0][0] > 0:
+        spans.insert(0, (0, spans[0][0], "SIL"))
+    merged: list[tuple[int, int, str]] = []
+    for start, end, phone in spans:
+        if end <= start:
+            continue  # zero-length: inaudible (e.g. the final pause event at the very end)
+        if merged and merged[-1][2] == phone and phone in ("SIL", "R"):
+            # runs of pauses, and "here I" where espeak's r-coloured vowel is followed by a
+            # linking r: one phone
+            merged[-1] = (merged[-1][0], end, phone)
+        else:
+            merged.append((start, end, phone))
+    # make the tiling exact: each phone ends where the next starts, the last at the audio's end
+    tiled = [(s, merged[i + 1][0] if i + 1 < len(merged) else n_samples, p) for i, (s, _, p) in enumerate(merged)]
+    return tiled
+
+
+def synthesize(text: str, voice: str = "en-us", prosody: Prosody = Prosody()) -> Utterance:
+    """Speak ``text`` with an espeak-ng voice and prosody; return the audio and its timed phones.
+
+    ``voice`` is an espeak voice file name, optionally with a variant: ``en-us``, ``en-us+f3``,
+    ``en+m3``. The phones come from espeak's own phoneme events, so their starts are exact to
+    the sample; each phone ends where the next starts, the last at the end of the audio, and
+    audio before the first phoneme is SIL. Deterministic: the same arguments give identical
+    samples. Raises :class:`ValueError` for empty text, an unknown voice or an unmapped phoneme.
+    """
+    if not isinstance(prosody, Prosody):
+        raise TypeError(f"prosody must be a Prosody, got {type(prosody).__name__}")
+    raw, events = _synth_raw(text, voice, prosody)
+    samples = (raw.astype(np.float32) / np.float32(32768.0)).astype(np.float32)
+    samples.setflags(write=False)
+    sr = SAMPLE_RATE
+    phones = tuple(Phone(start=s / sr, end=e / sr, phone=p) for s, e, p in _timed_phones(events, len(raw)))
+    return Utterance(samples=samples, sample_rate=sr, phones=phones, text=text, voice=voice)
