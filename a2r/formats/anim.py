@@ -24,6 +24,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from a2r.atomic import write_text_atomic
 from a2r.curves import Clip, Curve, CurveKind, Infinity, Key, Tangent
 from a2r.formats.errors import ParseError, read_text
@@ -44,6 +46,7 @@ _FLAG_VALUE = {"0": False, "1": True}
 _TANGENT_BY_WORD = {t.value: t for t in Tangent}
 _KEY_FIELDS = "time value inTangentType outTangentType tanLocked weightLocked breakdown"
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_NUMBERS = re.compile(rf"{_NUMBER.pattern}(?: {_NUMBER.pattern})*")  # a space-separated run, in one call
 _INDEX = re.compile(r"\d+", re.ASCII)
 _TOKEN = re.compile(r"[;{}]|[^\s;{}]+")
 _COMMENT = re.compile(r"//|#")
@@ -238,6 +241,9 @@ def _anim_data(cur: _Cursor, line: int, fps: float, angle_unit: str) -> tuple[Cu
 
 def _keys(cur: _Cursor, line: int, fps: float, time_scale: float, angle_unit: str, weighted: bool) -> tuple[Key, ...]:
     """The key lines of a ``keys { ... }`` block (its brace already read), in strictly increasing time."""
+    fast = _plain_keys(cur, time_scale)
+    if fast is not None:
+        return fast
     keys: list[Key] = []
     while (item := cur.next()) is not None and item.kind != "}":
         if item.kind == "{" or item.words[0] in ("anim", "animData"):
@@ -250,6 +256,40 @@ def _keys(cur: _Cursor, line: int, fps: float, time_scale: float, angle_unit: st
     if item is None:
         raise ParseError(cur.path, line, "keys block is not closed: expected '}' before the end of the file")
     return tuple(keys)
+
+
+def _plain_keys(cur: _Cursor, time_scale: float) -> tuple[Key, ...] | None:
+    """The whole keys block at once when every key is plain (7 fields, no fixed side); else None.
+
+    Most exported curves have no fixed tangent, and parsing them line by line dominated ingest.
+    Anything unusual (a fixed side, a bad token, unordered times) returns None, and the careful
+    line-by-line reader runs instead, so errors are still reported with their line.
+    """
+    start = cur.pos
+    end = start
+    while end < len(cur.items) and cur.items[end].kind == "stmt" and len(cur.items[end].words) == 7:
+        end += 1
+    if end >= len(cur.items) or cur.items[end].kind != "}" or end == start:
+        return None
+    rows = [item.words for item in cur.items[start:end]]
+    in_types = [_TANGENT_BY_WORD.get(r[2]) for r in rows]
+    out_types = [_TANGENT_BY_WORD.get(r[3]) for r in rows]
+    if None in in_types or None in out_types or Tangent.FIXED in in_types or Tangent.FIXED in out_types:
+        return None
+    table = np.array(rows)
+    flags = table[:, 4:7]
+    if not np.isin(flags, _FLAG).all() or not _NUMBERS.fullmatch(" ".join(table[:, :2].ravel().tolist())):
+        return None
+    times = table[:, 0].astype(float) * time_scale
+    values = table[:, 1].astype(float)
+    if not (np.isfinite(times).all() and np.isfinite(values).all() and (np.diff(times) > 0).all()):
+        return None
+    locks = flags == "1"
+    cur.pos = end + 1
+    return tuple(
+        Key(t, v, i, o, None, None, bool(a), bool(b), bool(c))
+        for t, v, i, o, (a, b, c) in zip(times.tolist(), values.tolist(), in_types, out_types, locks.tolist())
+    )
 
 
 def _key(path: Path, item: _Item, fps: float, time_scale: float, angle_unit: str, weighted: bool) -> Key:
