@@ -37,6 +37,7 @@ demo: setup
 bench: setup
 	$(BIN)/python bench/curves.py
 	$(BIN)/python bench/ingest.py
+	$(BIN)/python bench/demo_show.py
 
 clean:
 	rm -rf .a2r .pytest_cache .hypothesis
