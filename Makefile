@@ -24,15 +24,16 @@ $(STAMP): pyproject.toml constraints.txt
 test: setup
 	$(BIN)/python -m pytest -q
 
-# Until the demo show and the training pipeline exist, the demo shows the curve engine on a real
-# Maya file: list its curves, convert it, bake and reduce it with a plot.
+# The demo on the embedded default: generate the demo show (two characters, real speech,
+# animator-style keys), ingest it into validated tables versioned with DVC, and show the curve
+# engine on a real Maya file. Training and animation join as their issues land.
 DEMO_OUT = .a2r/demo
 demo: setup
 	@mkdir -p $(DEMO_OUT)
-	$(BIN)/a2r curves tests/fixtures/maya/connected_sphere_anim.ma
-	$(BIN)/a2r convert tests/fixtures/maya/connected_sphere_anim.ma $(DEMO_OUT)/sphere.anim
+	$(BIN)/a2r demo-show --out data/shots --size small --seed 0 --pictures $(DEMO_OUT)
+	$(BIN)/a2r ingest
 	$(BIN)/a2r reduce tests/fixtures/maya/connected_sphere_anim.ma $(DEMO_OUT)/sphere-reduced.json --plot $(DEMO_OUT)/sphere-reduced.png
-	@echo "The full demo (demo show -> ingest -> train -> animate) comes with later issues."
+	@echo "Pictures: $(DEMO_OUT)/mira.png $(DEMO_OUT)/bolt.png $(DEMO_OUT)/sphere-reduced.png; tables: data/tables/; Prefect UI: PREFECT_HOME=.a2r/prefect $(BIN)/prefect server start"
 
 bench: setup
 	$(BIN)/python bench/curves.py

@@ -157,9 +157,13 @@ def ingest(
                 console.print(f"  {line}", markup=False, highlight=False)
         for controller, why in s.dropped.items():
             console.print(f"dropped {s.character} {controller}: {why}", markup=False, highlight=False)
-        for shot_id, notes in s.notes.items():
+        by_note: dict[str, list[str]] = {}
+        for shot_id, notes in sorted(s.notes.items()):
             for note in notes:
-                console.print(f"note {s.character}/{shot_id}: {note}", markup=False, highlight=False)
+                by_note.setdefault(note, []).append(shot_id)
+        for note, shot_ids in by_note.items():
+            shown = ", ".join(shot_ids[:3]) + (f" and {len(shot_ids) - 3} more" if len(shot_ids) > 3 else "")
+            console.print(f"note {s.character}: {note} ({shown})", markup=False, highlight=False)
     if any(s.quarantined for s in summaries):
         raise typer.Exit(EXIT_QUARANTINED)
 
@@ -192,12 +196,15 @@ def demo_show(
     with progress_bar(lines_in_show(size, seed), "demo show") as advance:
         shows = generate_show(out, registry, size, seed, pictures, on_line=lambda line: advance())
     table = Table(title=f"demo show ({size}, seed {seed}) in {time.perf_counter() - started:.1f} s")
-    for column in ("character", "shots", "held out", "frames", "keys/s (median)", "bilabials closed", "lead (frames)", "blinks in >4 s shots", "picture"):
-        table.add_column(column, justify="left" if column in ("character", "picture") else "right")
+    for column in ("character", "shots", "held out", "frames", "keys/s", "bilabials closed", "lead frames", "blinks >4 s"):
+        table.add_column(column, justify="left" if column == "character" else "right")
     for s in shows:
         st = s.stats
         table.add_row(
             s.character, str(s.shots), str(s.holdout), f"{s.frames:,}", f"{st['keys_per_second_median']:.1f}",
-            f"{st['bilabial_closed_share']:.0%}", f"{st['mean_lead_frames']:.1f}", f"{st['shots_over_4s_with_blinks']:.0%}", str(s.picture),
+            f"{st['bilabial_closed_share']:.0%}", f"{st['mean_lead_frames']:.1f}", f"{st['shots_over_4s_with_blinks']:.0%}",
         )
     console.print(table)
+    console.print("keys/s: median over keyed controllers; lead: frames mouth keys come before vowel onsets")
+    for s in shows:
+        console.print(f"{s.character}: {s.picture}", markup=False, highlight=False)

@@ -28,6 +28,7 @@ from a2r.rig import Character
 
 EMOTIONS = ("neutral", "happy", "sad", "angry", "surprised", "fearful")
 PHONES_FORMAT = "a2r.phones/1"
+WORDS_PER_SECOND = 3.0  # measured on generated lines across the six emotions' prosody
 
 
 @dataclass(frozen=True)
@@ -47,8 +48,8 @@ CAST = (
 
 # Seconds of dialogue per emotion sequence and number of held-out pick-up lines, per size.
 SIZES: dict[str, tuple[float, int]] = {
-    "small": (21.0, 4),  # about 3,000 frames per character at 24 fps
-    "paper": (66.0, 6),  # about 9,500 frames per character at 24 fps, as in the paper
+    "small": (22.0, 4),  # about 3,000 frames per character at 24 fps
+    "paper": (75.0, 6),  # about 9,500 frames per character at 24 fps, as in the paper
 }
 
 
@@ -65,12 +66,12 @@ class Line:
 def plan_lines(rng: np.random.Generator, seconds_per_emotion: float, pickups: int) -> list[Line]:
     """Dialogue for one character: lines per emotion until the sequence is long enough, then pick-ups.
 
-    Speech runs at roughly 2.6 words per second, which sizes the sequence without synthesising.
+    Sized by words (espeak speaks about WORDS_PER_SECOND of these lines), without synthesising.
     """
     lines = []
     for emotion in EMOTIONS:
         words, index = 0.0, 0
-        while words / 2.6 < seconds_per_emotion:
+        while words / WORDS_PER_SECOND < seconds_per_emotion:
             [text] = sentences(rng, 1)
             index += 1
             lines.append(Line(f"{emotion}_{index * 10:03d}", text, emotion, holdout=False))
