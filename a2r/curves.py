@@ -28,7 +28,6 @@ How each tangent type resolves to a slope (per frame, at key ``i`` with neighbou
 from __future__ import annotations
 
 import math
-from bisect import bisect_right
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
 

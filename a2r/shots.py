@@ -47,7 +47,7 @@ from pydantic import ValidationError, field_validator
 from pydantic import Field as _Field
 
 from a2r.problems import Problem
-from a2r.rig import Issue, RegistryError, _issue, _LocatedError, _Model, _parse_yaml
+from a2r.yamldoc import Issue, LocatedError, StrictModel, YamlError, issue_from, parse_yaml
 
 __all__ = [
     "AUDIO_NAMES",
@@ -84,7 +84,7 @@ _HASH_HEADER = b"a2r.shot-content/1\n"
 # --- shot.yaml ----------------------------------------------------------------------------------
 
 
-class ShotSpec(_Model):
+class ShotSpec(StrictModel):
     """What ``shot.yaml`` says about a shot: its emotion and optional timing overrides.
 
     Strict (``fps: "24"`` or ``start_frame: 1001.0`` are errors), immutable, unknown keys are errors.
@@ -111,7 +111,7 @@ class ShotSpec(_Model):
                 raise ValueError("emotion label is empty")
             return value
         if isinstance(value, dict):
-            return _check_weights(value, _LocatedError)
+            return _check_weights(value, LocatedError)
         raise ValueError(f"expected an emotion label (happy) or weights ({{happy: 0.7, surprised: 0.3}}), got {value!r}")
 
     def emotion_weights(self, emotions: Sequence[str]) -> dict[str, float]:
@@ -137,12 +137,12 @@ class ShotSpec(_Model):
 def _check_weights(value: dict, error: type[Exception]) -> dict[str, float]:
     """Emotion weights as floats: string labels, finite weights in [0, 1], a positive sum.
 
-    ``error`` is ``_LocatedError`` while validating (so the error points at the label's line) or
+    ``error`` is ``LocatedError`` while validating (so the error points at the label's line) or
     ``ValueError`` for a plain message.
     """
 
     def fail(label: object, message: str) -> Exception:
-        return error((label,), message) if error is _LocatedError else error(f"emotion.{label}: {message}")
+        return error((label,), message) if error is LocatedError else error(f"emotion.{label}: {message}")
 
     if not value:
         raise ValueError("emotion weights are empty; give a label or at least one weight")
@@ -206,8 +206,8 @@ def load_shot_spec(path: str | Path) -> ShotSpec:
     except UnicodeDecodeError as exc:
         raise ShotSpecError(path, [Issue(None, "", f"not UTF-8 text ({exc.reason} at byte {exc.start})")]) from None
     try:
-        data, lines = _parse_yaml(path, text, expected="a mapping with at least 'emotion'")
-    except RegistryError as exc:
+        data, lines = parse_yaml(path, text, expected="a mapping with at least 'emotion'")
+    except YamlError as exc:
         raise ShotSpecError(path, exc.issues) from None
     if not isinstance(data, dict):
         message = f"expected a mapping of shot settings (emotion, fps, ...), got {type(data).__name__} {data!r:.40}"
@@ -215,7 +215,7 @@ def load_shot_spec(path: str | Path) -> ShotSpec:
     try:
         return ShotSpec.model_validate(data)
     except ValidationError as exc:
-        raise ShotSpecError(path, [_issue(err, lines, ShotSpec) for err in exc.errors()]) from None
+        raise ShotSpecError(path, [issue_from(err, lines, ShotSpec) for err in exc.errors()]) from None
 
 
 # --- discovery ----------------------------------------------------------------------------------

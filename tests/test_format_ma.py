@@ -217,7 +217,7 @@ def test_every_tangent_code(code: int, tangent: Tangent) -> None:
 
 @pytest.mark.parametrize("code,infinity", sorted(ma.INFINITY_BY_CODE.items()))
 def test_every_infinity_code(code: int, infinity: Infinity) -> None:
-    text = HEADER + f'createNode animCurveTL -n "c";\n\tsetAttr ".ktv[0]" 1 0;\n'
+    text = HEADER + 'createNode animCurveTL -n "c";\n\tsetAttr ".ktv[0]" 1 0;\n'
     text += f'\tsetAttr ".pre" {code};\n\tsetAttr ".pst" {code};\n'
     curve = parse(text).curves["c"]
     assert (curve.pre_infinity, curve.post_infinity) == (infinity, infinity)
