@@ -20,13 +20,13 @@ import yaml
 
 from a2r.atomic import atomic_path, write_text_atomic
 from a2r.curves import Clip
-from a2r.demo.animator import TimedPhone, animate, stats
+from a2r.demo.animator import animate, stats
 from a2r.demo.sentences import sentences
 from a2r.demo.speech import Utterance, prosody_for, synthesize
+from a2r.demo.style import EMOTIONS
 from a2r.formats import write_curves
 from a2r.rig import Character
 
-EMOTIONS = ("neutral", "happy", "sad", "angry", "surprised", "fearful")
 PHONES_FORMAT = "a2r.phones/1"
 WORDS_PER_SECOND = 3.0  # measured on generated lines across the six emotions' prosody
 
@@ -82,10 +82,6 @@ def plan_lines(rng: np.random.Generator, seconds_per_emotion: float, pickups: in
     return lines
 
 
-def timed_phones(utterance: Utterance) -> list[TimedPhone]:
-    return [TimedPhone(p.start, p.end, p.phone) for p in utterance.phones]
-
-
 def write_delivery(folder: Path, line: Line, utterance: Utterance, clip: Clip, member: CastMember) -> None:
     """One shot folder: audio, curves, shot.yaml and phones.json, each written atomically."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -120,7 +116,7 @@ def generate_character(
         weights = {e: float(e == line.emotion) for e in EMOTIONS}
         utterance = synthesize(line.text, member.voice, prosody_for(weights))
         n_frames = max(2, math.ceil(utterance.duration_s * character.fps))
-        clip = animate(timed_phones(utterance), weights, character, character.fps, member.start_frame, n_frames, rng)
+        clip = animate(utterance.phones, weights, character, character.fps, member.start_frame, n_frames, rng)
         write_delivery(out / member.character / line.shot_id, line, utterance, clip, member)
         made.append((utterance, clip, line))
         frames += n_frames
@@ -133,7 +129,7 @@ def generate_character(
 
 def stats_over(made: list[tuple[Utterance, Clip, Line]], character: Character) -> dict:
     """The animator's statistics over all shots of a character (means of the per-shot figures)."""
-    per_shot = [stats(clip, timed_phones(u), character, character.fps) for u, clip, _ in made]
+    per_shot = [stats(clip, u.phones, character, character.fps) for u, clip, _ in made]
     keys = [v for s in per_shot for v in s["keys_per_second"].values()]
     return {
         "keys_per_second_median": float(np.median(keys)),
