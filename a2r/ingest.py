@@ -193,6 +193,18 @@ class IngestSummary:
     controller_frames: int = 0
     table_digest: str | None = None
 
+    def add(self, outcome: ShotOutcome) -> None:
+        """Count one extracted shot (and keep its notes)."""
+        self.extracted.append(outcome.delivery.shot_id)
+        if outcome.notes:
+            self.notes[outcome.delivery.shot_id] = list(outcome.notes)
+
+    def collect_quarantine(self, paths: ProjectPaths, plan: IngestPlan) -> None:
+        """Every shot now in quarantine (rejected this run, or still unchanged), with its problems."""
+        rejected = sorted(set(self.extracted) - set(self.accepted)) + [d.shot_id for d in plan.unchanged_quarantined]
+        for shot_id in rejected:
+            self.quarantined[shot_id] = quarantine_lines(paths, self.character, shot_id)
+
     @property
     def changed(self) -> list[str]:
         """Accepted shots whose content is new to the tables, plus removed ones."""

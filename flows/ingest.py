@@ -22,7 +22,6 @@ from a2r.ingest import (
     character_lock,
     forget_shot,
     plan_ingest,
-    quarantine_lines,
     rebuild_tables,
     store_outcome,
     summary_from_report,
@@ -66,9 +65,7 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
         for future in track(as_completed(futures), len(futures), f"extract {name}"):
             outcome = future.result()
             store(paths, name, outcome)
-            summary.extracted.append(outcome.delivery.shot_id)
-            if outcome.notes:
-                summary.notes[outcome.delivery.shot_id] = list(outcome.notes)
+            summary.add(outcome)
             if not outcome.accepted:
                 logger.warning("quarantined %s: %s", outcome.delivery.shot_id, "; ".join(map(str, outcome.problems)))
         for shot_id in plan.removed:
@@ -77,12 +74,11 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
         # Nothing new: keep the tables as they are (byte for byte) and report from the last run.
         if plan.extract or plan.removed or summary_from_report(paths, summary) is None:
             rebuild(paths, character, summary)
-        for shot_id in sorted(set(summary.extracted) - set(summary.accepted)) + [d.shot_id for d in plan.unchanged_quarantined]:
-            summary.quarantined[shot_id] = quarantine_lines(paths, name, shot_id)
+        summary.collect_quarantine(paths, plan)
     return summary
 
 
-@flow(name="ingest", log_prints=True)
+@flow(name="ingest")
 def ingest(root: str = ".", character: str | None = None, shots: str | None = None, record_versions: bool = True) -> list[IngestSummary]:
     """Ingest the deliveries of one character (or of every character in the registry)."""
     paths = ProjectPaths.at(root, shots)
