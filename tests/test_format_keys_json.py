@@ -90,3 +90,11 @@ def test_non_finite_numbers_and_unordered_keys_are_refused(tmp_path):
     path.write_text(json.dumps(doc))
     with pytest.raises(ParseError, match="controllers.jaw_ctl.open: key times must increase"):
         read_curves(path)
+
+
+def test_parse_errors_survive_pickling_for_process_and_cluster_runners():
+    import pickle
+
+    err = ParseError("shots/sh010/curves.anim", 12, "bad number 'x' for key value")
+    back = pickle.loads(pickle.dumps(err))
+    assert (back.path, back.line, back.message, str(back)) == (err.path, err.line, err.message, str(err))

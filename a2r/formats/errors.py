@@ -15,6 +15,9 @@ class ParseError(ValueError):
         where = f"{self.path}:{line}" if line is not None else f"{self.path}"
         super().__init__(f"{where}: {message}")
 
+    def __reduce__(self):  # picklable, so it crosses process and cluster task runners intact
+        return (type(self), (self.path, self.line, self.message))
+
 
 def read_text(path: Path, errors: str = "strict") -> str:
     """A curves file's text (UTF-8, BOM dropped); unreadable files raise ParseError, not OSError."""
