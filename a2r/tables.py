@@ -60,7 +60,11 @@ class ControllerFrames(pa.DataFrameModel):
 
 
 class Shots(pa.DataFrameModel):
-    """Per-shot table: frame range, emotion weights, the audio it was cut to, content hashes."""
+    """Per-shot table: frame range, emotion weights, the audio it was cut to, content hashes.
+
+    ``audio_path``, ``curves_path`` and ``phones_path`` are relative to the character's delivery
+    folder (``data/shots/<character>/``); ``holdout`` marks pick-up lines training never sees.
+    """
 
     shot: Series[str] = pa.Field(unique=True)
     fps: Series[float] = pa.Field(gt=0)
