@@ -23,6 +23,7 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -53,8 +54,7 @@ _COMMENT = re.compile(r"//|#")
 _NAME = re.compile(r"[^\s;{}/#]+")
 
 
-@dataclass(frozen=True, slots=True)
-class _Item:
+class _Item(NamedTuple):  # a tuple: a file holds one per key line, and tuples are cheap to make
     """A statement (kind ``stmt``, its words) or a brace (kind and one word ``{`` or ``}``), with its line."""
 
     kind: str
