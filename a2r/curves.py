@@ -27,7 +27,6 @@ How each tangent type resolves to a slope (per frame, at key ``i`` with neighbou
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
 
@@ -100,23 +99,33 @@ class Curve:
     kind: CurveKind = CurveKind.UNITLESS
     _resolved: tuple = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
     _spans: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
+    _times: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
+    _values: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
-        times = [k.time for k in self.keys]
-        for i in range(1, len(times)):
-            if not times[i] > times[i - 1]:
-                raise ValueError(f"key times must increase strictly: key {i} at {times[i]} follows {times[i - 1]}")
-        for i, k in enumerate(self.keys):
-            if not (math.isfinite(k.time) and math.isfinite(k.value)):
-                raise ValueError(f"key {i} has a non-finite time or value ({k.time}, {k.value})")
+        times = np.array([k.time for k in self.keys], dtype=float)
+        values = np.array([k.value for k in self.keys], dtype=float)
+        finite = np.isfinite(times) & np.isfinite(values)
+        if not finite.all():
+            i = int(np.argmin(finite))
+            raise ValueError(f"key {i} has a non-finite time or value ({times[i]}, {values[i]})")
+        rising = np.diff(times) > 0
+        if not rising.all():
+            i = int(np.argmin(rising)) + 1
+            raise ValueError(f"key times must increase strictly: key {i} at {times[i]} follows {times[i - 1]}")
+        times.flags.writeable = values.flags.writeable = False  # shared by every caller: read only
+        object.__setattr__(self, "_times", times)
+        object.__setattr__(self, "_values", values)
 
     @property
     def times(self) -> np.ndarray:
-        return np.array([k.time for k in self.keys], dtype=float)
+        """Key times (frames), read only."""
+        return self._times
 
     @property
     def values(self) -> np.ndarray:
-        return np.array([k.value for k in self.keys], dtype=float)
+        """Key values, read only."""
+        return self._values
 
     def with_keys(self, keys: tuple[Key, ...] | list[Key]) -> Curve:
         """The same curve settings with other keys."""
@@ -240,8 +249,7 @@ def resolve_tangents(curve: Curve) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     """
     keys = curve.keys
     n = len(keys)
-    t = np.array([k.time for k in keys], dtype=float)
-    v = np.array([k.value for k in keys], dtype=float)
+    t, v = curve.times, curve.values
     if n == 0:
         empty = np.zeros(0)
         return empty, empty, empty, empty
