@@ -265,12 +265,17 @@ def test_clamped_never_overshoots_a_neighbour_of_nearly_the_same_value(curve, de
 def test_spline_is_c1_at_keys(curve):
     ins, outs = curve.slopes()
     np.testing.assert_array_equal(ins[1:-1], outs[1:-1])
-    for k in curve.keys[1:-1]:
-        assume(abs(k.value) < 50)
-        gap = min(b.time - a.time for a, b in zip(curve.keys[:-1], curve.keys[1:]))
-        eps = 1e-5 * gap
+    keys = curve.keys
+    for i in range(1, len(keys) - 1):
+        prev, k, nxt = keys[i - 1], keys[i], keys[i + 1]
+        h = min(k.time - prev.time, nxt.time - k.time)
+        eps = 1e-7 * h
+        # A one-sided difference errs by about eps x curvature: bound the curvature by the spans.
+        secants = (abs(k.value - prev.value) / (k.time - prev.time), abs(nxt.value - k.value) / (nxt.time - k.time))
+        steep = 6 * max(secants) + 6 * np.abs(outs[i - 1 : i + 2]).max()
+        bound = 10 * (eps * steep / h + 1e-15 * (1 + abs(k.value)) / eps)
         left, right = one_sided_slope(curve, k.time, -1, eps), one_sided_slope(curve, k.time, +1, eps)
-        assert left == pytest.approx(right, rel=1e-3, abs=1e-3 * (1 + abs(right)) + 1e-2)
+        assert abs(left - outs[i]) <= bound and abs(right - outs[i]) <= bound
 
 
 @settings(max_examples=60, deadline=None)
