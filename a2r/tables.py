@@ -9,12 +9,14 @@ animator's value, whether the frame carries a key, and the key's slopes (null el
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pandera.pandas as pa
+from pandera.dtypes import DataType
+from pandera.engines import pandas_engine
 from pandera.typing import Series
 
 from a2r.atomic import atomic_path
@@ -23,12 +25,25 @@ from a2r.problems import Problem
 EMOTION_PREFIX = "emotion_"
 
 
+@pandas_engine.Engine.register_dtype
+class Text(pandas_engine.STRING):
+    """pandas' str dtype, answered once per column when every value passes.
+
+    pandera's own answers value by value even on a matching dtype, then builds an (empty) failure
+    report for it, which cost more than every other check of the column together.
+    """
+
+    def check(self, pandera_dtype: DataType, data_container: pd.Series | None = None) -> bool | Iterable[bool]:
+        result = super().check(pandera_dtype, data_container)
+        return True if not isinstance(result, bool) and bool(np.all(result)) else result
+
+
 class ControllerFrames(pa.DataFrameModel):
     """Long table: the animator's per-frame controller values with key flags and slopes."""
 
-    shot: Series[str]
+    shot: Series[Text]
     frame: Series[np.int64]
-    controller: Series[str]
+    controller: Series[Text]
     value: Series[np.float64]
     is_key: Series[bool]
     in_slope: Series[np.float64] = pa.Field(nullable=True)
@@ -40,23 +55,59 @@ class ControllerFrames(pa.DataFrameModel):
 
     @pa.dataframe_check(name="slopes_only_at_keys")
     def _slopes_at_keys(cls, df: pd.DataFrame) -> Series[bool]:
-        has = df["in_slope"].notna() & df["out_slope"].notna()
-        finite = np.isfinite(df["in_slope"].fillna(0).to_numpy()) & np.isfinite(df["out_slope"].fillna(0).to_numpy())
-        none = df["in_slope"].isna() & df["out_slope"].isna()
-        return (df["is_key"] & has & finite) | (~df["is_key"] & none)
+        # A key has both slopes, finite; any other frame has neither.
+        ins, outs = df["in_slope"].to_numpy(), df["out_slope"].to_numpy()
+        keyed = df["is_key"].to_numpy()
+        both = np.isfinite(ins) & np.isfinite(outs)
+        neither = pd.isna(ins) & pd.isna(outs)
+        return pd.Series((keyed & both) | (~keyed & neither), index=df.index)
 
     @pa.dataframe_check(name="frames_contiguous")
     def _contiguous(cls, df: pd.DataFrame) -> Series[bool]:
-        # Within a shot and controller, frames step by exactly one.
-        step = df.groupby(["shot", "controller"], sort=False)["frame"].diff()
-        return step.isna() | (step == 1)
+        # Within a shot and controller, frames step by exactly one from the group's previous row.
+        group = _group_codes(df, ("shot", "controller"), missing_apart=True)
+        order = np.argsort(group, kind="stable")
+        frames = df["frame"].to_numpy(dtype=float, na_value=np.nan)[order]
+        step = np.diff(frames)
+        ok = np.ones(len(df), dtype=bool)
+        ok[order[1:]] = (group[order[1:]] != group[order[:-1]]) | (step == 1) | np.isnan(step)
+        return pd.Series(ok, index=df.index)
 
     @pa.dataframe_check(name="one_row_per_shot_frame_controller")
     def _unique(cls, df: pd.DataFrame) -> Series[bool]:
-        return ~df.duplicated(["shot", "frame", "controller"], keep=False)
+        # Sorted by its (shot, controller, frame) code, a duplicate row sits beside its twin: flag both.
+        group = _group_codes(df, ("shot", "controller", "frame"), missing_apart=False)
+        order = np.argsort(group, kind="stable")
+        twin = group[order[1:]] == group[order[:-1]]
+        duplicated = np.zeros(len(df), dtype=bool)
+        duplicated[order[1:][twin]] = True
+        duplicated[order[:-1][twin]] = True
+        return pd.Series(~duplicated, index=df.index)
 
     class Config:
         strict = True
+
+
+def _group_codes(df: pd.DataFrame, columns: Sequence[str], missing_apart: bool) -> np.ndarray:
+    """One int64 code per row naming its combination of ``columns`` (pandas' factorize, combined).
+
+    A missing value is a value like any other, as for ``duplicated``; with ``missing_apart`` a row
+    holding one is alone in its group instead, as ``groupby`` drops it.
+    """
+    code = np.zeros(len(df), dtype=np.int64)
+    size = 1  # every code so far is below this
+    missing = np.zeros(len(df), dtype=bool)
+    for column in columns:
+        codes, uniques = pd.factorize(df[column])
+        missing |= codes < 0
+        if size * (len(uniques) + 1) > 2**62:  # renumber the combinations seen rather than overflow
+            code, seen = pd.factorize(code)
+            size = len(seen)
+        code = code * (len(uniques) + 1) + codes + 1
+        size *= len(uniques) + 1
+    if missing_apart:
+        code[missing] = -1 - np.flatnonzero(missing)
+    return code
 
 
 class Shots(pa.DataFrameModel):
@@ -66,22 +117,22 @@ class Shots(pa.DataFrameModel):
     folder (``data/shots/<character>/``); ``holdout`` marks pick-up lines training never sees.
     """
 
-    shot: Series[str] = pa.Field(unique=True)
+    shot: Series[Text] = pa.Field(unique=True)
     fps: Series[float] = pa.Field(gt=0)
     start_frame: Series[np.int64]
     end_frame: Series[np.int64]
     n_frames: Series[np.int64] = pa.Field(gt=0)
-    audio_path: Series[str]
-    audio_sha256: Series[str] = pa.Field(str_length={"min_value": 64, "max_value": 64})
+    audio_path: Series[Text]
+    audio_sha256: Series[Text] = pa.Field(str_length={"min_value": 64, "max_value": 64})
     audio_seconds: Series[float] = pa.Field(gt=0)
     audio_sample_rate: Series[np.int64] = pa.Field(gt=0)
     audio_channels: Series[np.int64] = pa.Field(gt=0)
     audio_offset_s: Series[float] = pa.Field(ge=0)
     holdout: Series[bool]
-    curves_path: Series[str]
-    phones_path: Series[str] = pa.Field(nullable=True)
+    curves_path: Series[Text]
+    phones_path: Series[Text] = pa.Field(nullable=True)
     n_keys: Series[np.int64] = pa.Field(ge=0)
-    content_sha256: Series[str] = pa.Field(str_length={"min_value": 64, "max_value": 64})
+    content_sha256: Series[Text] = pa.Field(str_length={"min_value": 64, "max_value": 64})
 
     @pa.dataframe_check(name="frame_range")
     def _range(cls, df: pd.DataFrame) -> Series[bool]:

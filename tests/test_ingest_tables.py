@@ -1,0 +1,69 @@
+"""The controller-frames table checks flag exactly the rows their pandas definitions flag."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from a2r.tables import ControllerFrames, validation_problems
+
+
+def _table(seed: int) -> pd.DataFrame:
+    """Rows of two shots in shuffled order, with gaps, duplicates, missing names and stray slopes."""
+    rng = np.random.default_rng(seed)
+    n = 400
+    frames = pd.DataFrame(
+        {
+            "shot": pd.Series(rng.choice(["sh1", "sh2", None], n, p=[0.45, 0.45, 0.1]), dtype="str"),
+            "frame": rng.integers(1, 12, n).astype(np.int64),
+            "controller": pd.Series(rng.choice(["jaw.ty", "lip.tx", "brow.rz", None], n, p=[0.3, 0.3, 0.3, 0.1]), dtype="str"),
+            "value": rng.normal(size=n),
+            "is_key": rng.random(n) < 0.4,
+            "in_slope": np.where(rng.random(n) < 0.5, rng.choice([0.5, np.inf, -1.0], n), np.nan),
+            "out_slope": np.where(rng.random(n) < 0.5, rng.choice([0.5, -np.inf, 2.0], n), np.nan),
+        }
+    )
+    return frames.set_axis(rng.permutation(n) + 1000)  # an index that is not the row position
+
+
+def _reference(frames: pd.DataFrame) -> dict[str, pd.Series]:
+    """Each check as its plain pandas definition (groupby and duplicated)."""
+    step = frames.groupby(["shot", "controller"], sort=False)["frame"].diff()
+    has = frames["in_slope"].notna() & frames["out_slope"].notna()
+    finite = np.isfinite(frames["in_slope"].fillna(0).to_numpy()) & np.isfinite(frames["out_slope"].fillna(0).to_numpy())
+    none = frames["in_slope"].isna() & frames["out_slope"].isna()
+    return {
+        "frames_contiguous": step.isna() | (step == 1),
+        "one_row_per_shot_frame_controller": ~frames.duplicated(["shot", "frame", "controller"], keep=False),
+        "slopes_only_at_keys": (frames["is_key"] & has & finite) | (~frames["is_key"] & none),
+    }
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_checks_match_their_pandas_definitions(seed: int) -> None:
+    frames = _table(seed)
+    got = {
+        "frames_contiguous": ControllerFrames._contiguous(frames),
+        "one_row_per_shot_frame_controller": ControllerFrames._unique(frames),
+        "slopes_only_at_keys": ControllerFrames._slopes_at_keys(frames),
+    }
+    for name, expected in _reference(frames).items():
+        assert not expected.all(), f"{name}: the table should break the check somewhere"
+        pd.testing.assert_series_equal(got[name], expected.astype(bool), check_names=False, obj=name)
+
+
+def test_validation_names_every_failing_row() -> None:
+    frames = _table(0).dropna(subset=["shot", "controller"]).reset_index(drop=True)
+    expected = _reference(frames)
+    problems = validation_problems(frames, ControllerFrames)
+    for name, ok in expected.items():
+        assert {p.row for p in problems if p.check == name} == set(np.flatnonzero(~ok.to_numpy()).tolist())
+
+
+def test_text_columns_must_hold_text() -> None:
+    frames = _table(1).dropna(subset=["shot", "controller"]).reset_index(drop=True)
+    frames["controller"] = frames["controller"].astype(object)
+    frames.loc[3, "controller"] = 7
+    problems = validation_problems(frames, ControllerFrames)
+    assert {p.row for p in problems if p.check.startswith("dtype(")} == {3}
