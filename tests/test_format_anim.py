@@ -306,6 +306,7 @@ BAD = [
     ("bad time", {14: "    one 0 auto auto 1 0 0;"}, 14, "bad number 'one' for key time"),
     ("bad angle", {14: "    1 0 fixed auto 1 0 0 4x5 1;"}, 14, "bad number '4x5' for in tangent angle"),
     ("underscore number", {14: "    1_0 0 auto auto 1 0 0;"}, 14, "bad number '1_0'"),
+    ("field counts that even out", {14: "    1 0 auto auto 1 0 0 2;", 15: "    3 auto auto 1 0 0;"}, 14, "key line has 8 fields"),
     ("unknown tangent", {14: "    1 0 smooth auto 1 0 0;"}, 14,
      "unknown tangent type 'smooth'; expected one of fixed, linear, flat, step, stepnext, spline, clamped, "
      "plateau, auto, slow, fast"),
@@ -361,6 +362,16 @@ def test_malformed_input_raises_parse_error_naming_the_line(changes: dict, line:
     assert caught.value.line == line
     assert message in caught.value.message
     assert f"in.anim:{line}: " in str(caught.value)
+
+
+def test_key_rows_read_at_once_equal_the_careful_reading(tmp_path: Path) -> None:
+    rows = "\n".join(f"    {t} {t * 0.37 % 1:.6g} {kind} {kind} {t % 2} 0 1;" for t, kind in zip(range(1, 40), ["auto", "spline", "flat", "linear", "clamped", "step"] * 7))
+    text = edit(BASE, {14: rows, 15: None})
+    fast = read_text(text, tmp_path)
+    careful = read_text(text.replace("  keys {\n", "  keys { // a comment: no run of rows\n"), tmp_path)
+    spaced = read_text(text.replace(";", " ;"), tmp_path)
+    assert fast.curves == careful.curves == spaced.curves
+    assert [k.time for k in fast.curves["ctrl.translateX"].keys] == list(map(float, range(1, 40)))
 
 
 def test_duplicate_curve_is_a_parse_error(tmp_path: Path) -> None:

@@ -22,6 +22,7 @@ import json
 import math
 import re
 from dataclasses import dataclass
+from itertools import repeat
 from pathlib import Path
 from typing import NamedTuple
 
@@ -44,18 +45,22 @@ _ANIM_DATA = ("input", "output", "weighted", "inputUnit", "outputUnit", "tangent
 _ANGLE_UNITS = ("deg", "rad")
 _FLAG = ("0", "1")
 _FLAG_VALUE = {"0": False, "1": True}
+_LAST_FLAG_VALUE = {"0;": False, "1;": True}  # a key row's last word, with the row's ';'
 _TANGENT_BY_WORD = {t.value: t for t in Tangent}
 _KEY_FIELDS = "time value inTangentType outTangentType tanLocked weightLocked breakdown"
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
-_NUMBERS = re.compile(rf"{_NUMBER.pattern}(?: {_NUMBER.pattern})*")  # a space-separated run, in one call
 _INDEX = re.compile(r"\d+", re.ASCII)
 _TOKEN = re.compile(r"[;{}]|[^\s;{}]+")
 _COMMENT = re.compile(r"//|#")
 _NAME = re.compile(r"[^\s;{}/#]+")
+_PLAIN = re.compile(r"[^;{}/#]*;?\s*")  # most lines: one statement, no brace or comment
+# Statement lines each ending in ';', from the line after a '{' to a line opening with '}': the
+# rows of a keys block, kept as one text until read (see _Cursor).
+_ROWS = re.compile(r"\{[ \t]*\n((?:[^;{}/#\n]*;[ \t]*\n)+)(?=[ \t]*\})")
 
 
-class _Item(NamedTuple):  # a tuple: a file holds one per key line, and tuples are cheap to make
-    """A statement (kind ``stmt``, its words) or a brace (kind and one word ``{`` or ``}``), with its line."""
+class _Item(NamedTuple):  # a tuple: cheap to make, and a file holds many
+    """A statement (kind ``stmt``, its words), a brace (kind and word ``{`` or ``}``) or unsplit rows (``rows``, their text), with its first line."""
 
     kind: str
     words: tuple[str, ...]
@@ -64,14 +69,22 @@ class _Item(NamedTuple):  # a tuple: a file holds one per key line, and tuples a
 
 @dataclass(slots=True)
 class _Cursor:
-    """A file's items, read front to back."""
+    """A file's items, read front to back; a run of rows is split into statements when reached."""
 
     path: Path
     items: list[_Item]
     pos: int = 0
 
     def peek(self) -> _Item | None:
+        while self.pos < len(self.items) and self.items[self.pos].kind == "rows":
+            rows = self.items[self.pos]
+            self.items[self.pos : self.pos + 1] = _items(rows.words[0], rows.line)
         return self.items[self.pos] if self.pos < len(self.items) else None
+
+    def rows(self) -> str | None:
+        """The text of the run of rows next, unsplit, if that is what comes next."""
+        item = self.items[self.pos] if self.pos < len(self.items) else None
+        return item.words[0] if item is not None and item.kind == "rows" else None
 
     def next(self) -> _Item | None:
         item = self.peek()
@@ -115,12 +128,29 @@ def _parse(path: Path, text: str) -> Clip:
     return Clip(fps=fps, curves=curves, meta=meta)
 
 
-def _items(text: str) -> list[_Item]:
-    """Statements and braces; a statement ends at ``;``, at a brace or at the end of its line."""
+def _items(text: str, first_line: int = 1) -> list[_Item]:
+    """Statements, braces and runs of rows; a statement ends at ``;``, at a brace or at the end of its line.
+
+    The rows of a keys block are most of a file, and the keys reader takes them in one go.
+    """
     items: list[_Item] = []
-    plain = re.compile(r"[^;{}/#]*;?\s*")  # most lines: one statement, no brace or comment
-    for line, raw in enumerate(text.split("\n"), 1):
-        if plain.fullmatch(raw):
+    line, pos = first_line, 0
+    for block in _ROWS.finditer(text):
+        head = text[pos : block.start(1) - 1]  # up to the end of the '{' line, without its newline
+        _statements(head, line, items)
+        line += head.count("\n") + 1
+        rows = block.group(1)
+        items.append(_Item("rows", (rows,), line))
+        line += rows.count("\n")
+        pos = block.end(1)
+    _statements(text[pos:], line, items)
+    return items
+
+
+def _statements(text: str, first_line: int, items: list[_Item]) -> None:
+    """Append the statements and braces of ``text`` (its lines numbered from ``first_line``) to ``items``."""
+    for line, raw in enumerate(text.split("\n"), first_line):
+        if _PLAIN.fullmatch(raw):
             words = raw.rstrip().removesuffix(";").split()
             if words:
                 items.append(_Item("stmt", tuple(words), line))
@@ -137,7 +167,6 @@ def _items(text: str) -> list[_Item]:
                 items.append(_Item(token, (token,), line))
         if words:
             items.append(_Item("stmt", tuple(words), line))
-    return items
 
 
 def _header(cur: _Cursor) -> tuple[dict[str, str], float]:
@@ -265,31 +294,31 @@ def _plain_keys(cur: _Cursor, time_scale: float) -> tuple[Key, ...] | None:
     Anything unusual (a fixed side, a bad token, unordered times) returns None, and the careful
     line-by-line reader runs instead, so errors are still reported with their line.
     """
-    start = cur.pos
-    end = start
-    while end < len(cur.items) and cur.items[end].kind == "stmt" and len(cur.items[end].words) == 7:
-        end += 1
-    if end >= len(cur.items) or cur.items[end].kind != "}" or end == start:
+    rows = cur.rows()
+    if rows is None:
         return None
-    rows = [item.words for item in cur.items[start:end]]
-    in_types = [_TANGENT_BY_WORD.get(r[2]) for r in rows]
-    out_types = [_TANGENT_BY_WORD.get(r[3]) for r in rows]
-    if None in in_types or None in out_types or Tangent.FIXED in in_types or Tangent.FIXED in out_types:
+    words = rows.split()
+    if len(words) != 7 * rows.count("\n"):
         return None
-    table = np.array(rows)
-    flags = table[:, 4:7]
-    if not np.isin(flags, _FLAG).all() or not _NUMBERS.fullmatch(" ".join(table[:, :2].ravel().tolist())):
+    # Every row ends in ';', so with 7 words a row the 7th word of each is "0;" or "1;" exactly
+    # when every row has 7 words.
+    locks = [list(map(_FLAG_VALUE.get, words[4::7])), list(map(_FLAG_VALUE.get, words[5::7])), list(map(_LAST_FLAG_VALUE.get, words[6::7]))]
+    in_types, out_types = list(map(_TANGENT_BY_WORD.get, words[2::7])), list(map(_TANGENT_BY_WORD.get, words[3::7]))
+    if any(None in column for column in (*locks, in_types, out_types)) or Tangent.FIXED in in_types or Tangent.FIXED in out_types:
         return None
-    times = table[:, 0].astype(float) * time_scale
-    values = table[:, 1].astype(float)
+    # float() reads every decimal number the careful reader accepts, and digit separators (1_0),
+    # which it refuses: those, other scripts' digits, nan and inf are left to the careful reader.
+    if not rows.isascii() or "_" in rows:
+        return None
+    try:
+        times = np.array(list(map(float, words[0::7]))) * time_scale
+        values = list(map(float, words[1::7]))
+    except ValueError:
+        return None
     if not (np.isfinite(times).all() and np.isfinite(values).all() and (np.diff(times) > 0).all()):
         return None
-    locks = flags == "1"
-    cur.pos = end + 1
-    return tuple(
-        Key(t, v, i, o, None, None, bool(a), bool(b), bool(c))
-        for t, v, i, o, (a, b, c) in zip(times.tolist(), values.tolist(), in_types, out_types, locks.tolist())
-    )
+    cur.pos += 2  # the rows and the '}' that follows them
+    return tuple(map(Key, times.tolist(), values, in_types, out_types, repeat(None), repeat(None), *locks))
 
 
 def _key(path: Path, item: _Item, fps: float, time_scale: float, angle_unit: str, weighted: bool) -> Key:
