@@ -19,3 +19,35 @@ stages:
     outs:
       - data/tables
       - data/quarantine
+  train:
+    matrix:
+      character: ${characters}
+      region: ${regions}
+    cmd: a2r train ${item.character} --region ${item.region}
+    deps:
+      - data/tables
+      - registry
+      - a2r/audio.py
+      - a2r/bundle.py
+      - a2r/dataset.py
+      - a2r/evaluation.py
+      - a2r/experiment.py
+      - a2r/keys.py
+      - a2r/nets
+      - a2r/training.py
+      - flows/train.py
+    params:
+      - features
+      - train
+      - cvae
+      - audionet
+      - keynet
+      - keying
+      - curves.reduce_tolerance
+    outs:
+      - models/${item.character}-${item.region}
+      - plots/${item.character}-${item.region}:
+          cache: false
+    metrics:
+      - metrics/${item.character}-${item.region}.json:
+          cache: false

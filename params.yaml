@@ -9,8 +9,51 @@ ingest:
   workers: 4              # concurrent extraction tasks
   lock_timeout_s: 600.0   # wait for another ingest of the same character
 
-# What the pipeline trains: character names from registry/ and their regions (placeholders
-# until the train stage exists).
+features:
+  sample_rate: 16000      # nominal; resampled so mel columns land on frame boundaries
+  n_mels: 40
+  n_fft: 512
+  mels_per_frame: 4       # mel columns per animation frame
+  window_frames: 12       # frames one audio window spans (0.5 s at 24 fps); even
+  fmin: 60.0
+  fmax: 7600.0
+
+train:
+  seed: 0
+  val_share: 0.15         # training shots kept aside for early stopping (by a hash of the name)
+  max_epochs: 200
+  patience: 40
+  lr: 0.002
+  weight_decay: 0.0001
+  frames_per_batch: 256   # C-VAE
+  chunk_frames: 96        # AudioNet and KeyNet train on shots cut into chunks this long
+  chunks_per_batch: 8
+  mel_noise: 0.0          # std of training-time noise on normalised mels
+
+cvae:
+  latent: 12
+  hidden: 128
+  kl_weight: 0.0003
+
+audionet:
+  channels: 96
+  gru: 64
+  hidden: 128
+  decoded_weight: 4.0     # decoded controller error through the frozen decoder, beside the latent error
+
+keynet:
+  channels: 96
+  context_frames: 3
+  focal_gamma: 2.0
+  key_alpha: 0.75
+  slope_weight: 100.0     # slopes are small numbers (share of range per frame): weigh them up
+
+keying:
+  min_spacing: 2          # frames between keys of one controller, at least
+  slope_prior: 0.1        # pull of KeyNet's slopes against the dense curve's shape
+
+# What the pipeline trains: character names from registry/ and their regions (the train stage
+# of dvc.yaml is a matrix over both).
 characters:
   - mira
 regions:

@@ -168,6 +168,128 @@ def ingest(
         raise typer.Exit(EXIT_QUARANTINED)
 
 
+# The metrics of the train/evaluate table: (key, heading, format).
+METRIC_COLUMNS = (
+    ("value_rmse", "value rmse", "{:.4f}"),
+    ("baseline_ridge_rmse", "ridge", "{:.4f}"),
+    ("baseline_mean_rmse", "mean pose", "{:.4f}"),
+    ("curve_rmse", "curve rmse", "{:.4f}"),
+    ("key_f1", "key F1", "{:.3f}"),
+    ("baseline_reduce_key_f1", "reduce F1", "{:.3f}"),
+    ("key_density_ratio", "key density", "{:.2f}"),
+    ("emotion_accuracy", "emotion acc", "{:.0%}"),
+    ("bilabial_closure", "bilabials", "{:.0%}"),
+    ("train_seconds", "train s", "{:.0f}"),
+)
+
+
+def metrics_table(title: str, rows: list[tuple[str, dict]]) -> Table:
+    """Per region: the model's figures beside the baselines measured in the same run."""
+    table = Table(title=title)
+    table.add_column("region")
+    for _, heading, _ in METRIC_COLUMNS:
+        table.add_column(heading, justify="right")
+    for region, metrics in rows:
+        cells = ["-" if metrics.get(key) is None else fmt.format(metrics[key]) for key, _, fmt in METRIC_COLUMNS]
+        table.add_row(region, *cells)
+    return table
+
+
+def _character(root: Path, character: str, regions: list[str] | None):
+    """The registry entry and the regions asked for, or a clean exit 2 naming what is wrong."""
+    from a2r.rig import RegistryError, load_registry
+
+    try:
+        registry = load_registry(root / "registry")
+    except RegistryError as exc:
+        _fail(str(exc))
+    if character not in registry:
+        _fail(f"unknown character {character!r}; the registry has: {', '.join(sorted(registry)) or 'none'}")
+    rig = registry[character]
+    unknown = [r for r in regions or [] if r not in rig.regions]
+    if unknown:
+        _fail(f"{character} has no region {', '.join(map(repr, unknown))}; regions: {', '.join(rig.regions)}")
+    return rig, regions or list(rig.regions)
+
+
+@app.command()
+def train(
+    character: Annotated[str, typer.Argument(help="A character of the registry.")],
+    region: Annotated[list[str] | None, typer.Option(help="Only this region (repeatable; default: every region).")] = None,
+    root: Annotated[Path, typer.Option(help="Project folder (registry/, params.yaml, data/tables/).")] = Path("."),
+) -> None:
+    """Train the three nets of each region on the ingested shots, evaluate on held-out shots, log to MLflow.
+
+    Writes metrics/<character>-<region>.json, plots/<character>-<region>/ and the model bundle in
+    models/<character>-<region>/; a rerun after an interruption resumes from the last checkpoint.
+    """
+    from a2r.config import ConfigError
+    from a2r.dataset import DataError
+    from a2r.env import use_embedded_defaults
+    from a2r.experiment import Settings
+
+    root = root.resolve()
+    use_embedded_defaults(root)
+    _, regions = _character(root, character, region)
+    try:
+        Settings.from_params(root)
+    except ConfigError as exc:
+        _fail(str(exc).splitlines()[0])
+
+    from flows.train import run_training
+
+    try:
+        results = run_training(root, character, regions)
+    except DataError as exc:
+        _fail(str(exc))
+    console.print(metrics_table(f"{character}: held-out shots (values as a share of each controller's range)", [(r.region, r.metrics) for r in results]))
+    for r in results:
+        console.print(f"{r.region}: metrics/{character}-{r.region}.json, plots {', '.join(p.relative_to(root).as_posix() for p in r.plots)}, MLflow run {r.run_id}", markup=False, highlight=False)
+
+
+@app.command()
+def evaluate(
+    character: Annotated[str, typer.Argument(help="A character of the registry.")],
+    region: Annotated[list[str] | None, typer.Option(help="Only this region (repeatable; default: every region).")] = None,
+    root: Annotated[Path, typer.Option(help="Project folder.")] = Path("."),
+) -> None:
+    """Evaluate the trained bundles in models/ on the held-out shots again; log the figures to their MLflow run."""
+    import json as _json
+
+    from a2r.bundle import RegionModel
+    from a2r.dataset import DataError, load_region
+    from a2r.env import use_embedded_defaults
+    from a2r.evaluation import evaluate as run_evaluation
+    from a2r.evaluation import write_metrics
+    from a2r.experiment import RunPaths, Settings, feature_cache, write_plots
+    from a2r.ingest import ProjectPaths
+    from a2r.tracking import log_metrics
+
+    root = root.resolve()
+    use_embedded_defaults(root)
+    rig, regions = _character(root, character, region)
+    settings = Settings.from_params(root)
+    rows = []
+    for name in regions:
+        paths = RunPaths(root, character, name)
+        if not (paths.bundle / "bundle.json").is_file():
+            _fail(f"{paths.bundle}: no trained model; run `a2r train {character} --region {name}`")
+        model = RegionModel.load(paths.bundle)
+        try:
+            data = load_region(ProjectPaths.at(root), rig, name, model.features, settings.train.val_share, feature_cache(root))
+        except DataError as exc:
+            _fail(str(exc))
+        data.mel_stats = model.mel_stats  # the model's own normalisation, not one refitted on today's tables
+        metrics, results = run_evaluation(model, data, rig.regions[name], settings.reduce_tolerance, 0.0)
+        write_metrics(paths.metrics, metrics)
+        write_plots(model, results, [], paths.plots)
+        run_file = paths.bundle / "run.json"
+        if run_file.is_file():
+            log_metrics(root, _json.loads(run_file.read_text(encoding="utf-8"))["run_id"], metrics)
+        rows.append((name, metrics))
+    console.print(metrics_table(f"{character}: held-out shots", rows))
+
+
 @app.command("demo-show")
 def demo_show(
     out: Annotated[Path, typer.Option(help="Deliveries folder to write (data/shots of a project).")] = Path("data/shots"),

@@ -43,7 +43,7 @@ class Reduction:
         return len(self.curve.keys)
 
 
-def _basis(gap: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def hermite_basis(gap: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Hermite basis at the frames strictly inside a span of ``gap`` frames: value and slope parts."""
     s = np.arange(1, gap) / gap
     s2, s3 = s * s, s * s * s
@@ -67,7 +67,7 @@ def fit_spans(values: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.ndarray,
     in_slope[: n - 1, 1] = gradient[1:]
     for gap in range(2, min(max_gap, n - 1) + 1):
         starts = np.arange(n - gap)
-        h0, h1, c0, c1 = _basis(gap)
+        h0, h1, c0, c1 = hermite_basis(gap)
         inside = values[starts[:, None] + np.arange(1, gap)[None, :]]  # (N, gap - 1)
         residual = inside - np.outer(values[starts], h0) - np.outer(values[starts + gap], h1)
         if gap >= 4:
@@ -102,7 +102,7 @@ def select_keys(errors: np.ndarray, tolerance: float) -> np.ndarray:
 def _span_error(values: np.ndarray, a: int, b: int, m0: float, m1: float) -> float:
     if b - a < 2:
         return 0.0
-    h0, h1, c0, c1 = _basis(b - a)
+    h0, h1, c0, c1 = hermite_basis(b - a)
     fitted = values[a] * h0 + values[b] * h1 + m0 * c0 + m1 * c1
     return float(np.abs(fitted - values[a + 1 : b]).max())
 
@@ -124,13 +124,17 @@ def unify_tangents(values: np.ndarray, frames: np.ndarray, in_s: np.ndarray, out
     return unified
 
 
-def _dense(values: np.ndarray, frames: np.ndarray, in_s: np.ndarray, out_s: np.ndarray) -> np.ndarray:
-    """Per-frame values of the Hermite curve through the keys."""
+def hermite_fill(values: np.ndarray, frames: np.ndarray, in_s: np.ndarray, out_s: np.ndarray) -> np.ndarray:
+    """Per-frame values of the curve keyed at ``frames`` (values ``values[frames]``, fixed slopes).
+
+    What Maya evaluates for non-weighted fixed tangents on a per-frame grid: a cubic Hermite span
+    between each pair of keys. Frames outside the keys keep ``values``.
+    """
     out = values.copy()
     for i in range(len(frames) - 1):
         a, b = frames[i], frames[i + 1]
         if b - a > 1:
-            h0, h1, c0, c1 = _basis(b - a)
+            h0, h1, c0, c1 = hermite_basis(b - a)
             out[a + 1 : b] = values[a] * h0 + values[b] * h1 + out_s[i] * c0 + in_s[i + 1] * c1
     return out
 
@@ -153,7 +157,7 @@ def reduce_values(values: np.ndarray, start_frame: float = 0.0, config: ReduceCo
     in_s = np.insert(in_fit[frames[:-1], gaps], 0, 0.0)
     out_s[-1], in_s[0] = in_s[-1], out_s[0]  # the ends have one side only: mirror it
     unified = unify_tangents(values, frames, in_s, out_s, config.tolerance)
-    error = float(np.abs(_dense(values, frames, in_s, out_s) - values).max())
+    error = float(np.abs(hermite_fill(values, frames, in_s, out_s) - values).max())
 
     keys = tuple(
         Key(

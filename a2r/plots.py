@@ -75,3 +75,69 @@ def plot_performance(
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=100, format="png")
     plt.close(fig)
+
+
+def _save(fig: plt.Figure, path: str | Path, dpi: int = 100) -> None:
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    plt.close(fig)
+
+
+def _busiest(is_key: np.ndarray, values: np.ndarray, count: int) -> list[int]:
+    """The controllers most worth looking at: most keys, then most motion."""
+    return sorted(range(values.shape[1]), key=lambda k: (int(is_key[:, k].sum()), float(np.ptp(values[:, k]))), reverse=True)[:count]
+
+
+def plot_shot_curves(
+    controllers: list[str], animator: np.ndarray, animator_keys: np.ndarray, dense: np.ndarray, delivered: np.ndarray, key_frames: list[np.ndarray], start_frame: int, path: str | Path, title: str, max_curves: int = 6
+) -> None:
+    """Animator vs model on one held-out shot: animator (black, ticks at keys), dense model (blue), delivered keys (orange)."""
+    picked = _busiest(animator_keys, animator, max_curves)
+    fig, axes = plt.subplots(len(picked), 1, figsize=(10, 1.7 * len(picked) + 0.8), sharex=True, squeeze=False)
+    frames = start_frame + np.arange(len(animator))
+    for ax, k in zip(axes[:, 0], picked):
+        ax.plot(frames, animator[:, k], color="0.15", lw=1.5, label="animator")
+        ax.plot(frames[animator_keys[:, k]], animator[animator_keys[:, k], k], "|", color="0.15", ms=8)
+        ax.plot(frames, dense[:, k], color="tab:blue", lw=1.0, ls="--", label="model (dense)")
+        ax.plot(frames, delivered[:, k], color="tab:orange", lw=1.2, label="model (keys)")
+        ax.plot(frames[key_frames[k]], delivered[key_frames[k], k], "o", color="tab:orange", ms=3)
+        ax.set_ylabel(controllers[k], rotation=0, ha="right", fontsize=8)
+        ax.set_ylim(-0.05, 1.05)
+    axes[0, 0].legend(loc="upper right", fontsize=7, frameon=False, ncol=3)
+    axes[0, 0].set_title(title, fontsize=10)
+    axes[-1, 0].set_xlabel("frame (values as a share of each controller's range)")
+    _save(fig, path)
+
+
+def plot_key_timing(controllers: list[str], probability: np.ndarray, animator_keys: np.ndarray, key_frames: list[np.ndarray], thresholds: np.ndarray, start_frame: int, path: str | Path, title: str, max_curves: int = 4) -> None:
+    """KeyNet's key probability per frame, the threshold, the animator's keys (grey bars) and the chosen keys (dots)."""
+    picked = _busiest(animator_keys, probability, max_curves)
+    fig, axes = plt.subplots(len(picked), 1, figsize=(10, 1.6 * len(picked) + 0.8), sharex=True, squeeze=False)
+    frames = start_frame + np.arange(len(probability))
+    for ax, k in zip(axes[:, 0], picked):
+        for f in frames[animator_keys[:, k]]:
+            ax.axvspan(f - 0.5, f + 0.5, color="0.8", lw=0)
+        ax.plot(frames, probability[:, k], color="tab:purple", lw=1.2)
+        if np.isfinite(thresholds[k]):
+            ax.axhline(thresholds[k], color="tab:purple", lw=0.6, ls=":")
+        ax.plot(frames[key_frames[k]], probability[key_frames[k], k], "o", color="tab:orange", ms=3.5)
+        ax.set_ylabel(controllers[k], rotation=0, ha="right", fontsize=8)
+        ax.set_ylim(0, 1.02)
+    axes[0, 0].set_title(title, fontsize=10)
+    axes[-1, 0].set_xlabel("frame (grey: animator keys; line: key probability; dots: keys placed)")
+    _save(fig, path)
+
+
+def plot_losses(histories: dict[str, list[dict]], path: str | Path) -> None:
+    """Training and validation loss per epoch of each net, log scale."""
+    fig, axes = plt.subplots(1, len(histories), figsize=(4 * len(histories), 3), squeeze=False)
+    for ax, (name, epochs) in zip(axes[0], histories.items()):
+        x = [e["epoch"] for e in epochs]
+        ax.plot(x, [e["train_loss"] for e in epochs], label="train")
+        ax.plot(x, [e["val_loss"] for e in epochs], label="validation")
+        ax.set_yscale("log")
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel("epoch")
+    axes[0, 0].legend(fontsize=8, frameon=False)
+    _save(fig, path)

@@ -1,7 +1,12 @@
-"""Progress bars for long work (rich), on stderr so stdout stays clean for JSON."""
+"""Progress bars for long work (rich), on stderr so stdout stays clean for JSON.
+
+Bars opened at the same time (training tasks on parallel threads) share one live display, since
+a terminal can show only one.
+"""
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from typing import TypeVar
@@ -11,14 +16,38 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 Item = TypeVar("Item")
 
+_lock = threading.Lock()
+_display: Progress | None = None
+_open_bars = 0
+
 
 @contextmanager
-def progress_bar(total: int, description: str) -> Iterator[Callable[[], None]]:
-    """A bar of ``total`` steps; the block calls the yielded function once per finished step."""
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
-    with Progress(*columns, console=Console(stderr=True), transient=False) as progress:
-        task = progress.add_task(description, total=total)
-        yield lambda: progress.advance(task)
+def progress_bar(total: int, description: str) -> Iterator[Callable[..., None]]:
+    """A bar of ``total`` steps; the block calls the yielded function once per finished step.
+
+    The function takes an optional ``note`` shown after the description (a loss, say).
+    """
+    global _display, _open_bars
+    with _lock:
+        if _display is None:
+            columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
+            _display = Progress(*columns, console=Console(stderr=True), transient=False)
+            _display.start()
+        _open_bars += 1
+        display = _display
+        task = display.add_task(description, total=total)
+
+    def advance(note: str | None = None) -> None:
+        display.update(task, advance=1, description=f"{description} {note}" if note else description)
+
+    try:
+        yield advance
+    finally:
+        with _lock:
+            _open_bars -= 1
+            if _open_bars == 0:
+                display.stop()
+                _display = None
 
 
 def track(items: Iterable[Item], total: int, description: str) -> Iterator[Item]:

@@ -19,7 +19,7 @@ from pydantic import AfterValidator, Field, StringConstraints, ValidationError, 
 
 from a2r.yamldoc import Issue, LocatedError, Loc, StrictModel, YamlError, issue_from, key_path, line_of, parse_yaml
 
-__all__ = ["Character", "Controller", "Region", "RegistryError", "Issue", "load_character", "load_registry"]
+__all__ = ["Character", "Closure", "Controller", "Region", "RegistryError", "Issue", "load_character", "load_registry"]
 
 _NAME = re.compile(r"[a-z][a-z0-9_]*")
 _CONTROLLER = re.compile(r"[A-Za-z_][\w:]*\.[A-Za-z_]\w*")
@@ -63,6 +63,14 @@ class Controller(StrictModel):
         return self
 
 
+class Closure(StrictModel):
+    """Which controller shuts the lips, for evaluation's ``bilabial_closure``."""
+
+    controller: ControllerName
+    closed_above: float = Field(default=0.8, gt=0.0, le=1.0, allow_inf_nan=False)
+    """The lips count as closed where the controller is above this share of its range."""
+
+
 class Region(StrictModel):
     """A face region trained as its own set of nets: controller globs plus region settings."""
 
@@ -71,6 +79,8 @@ class Region(StrictModel):
     """Gaussian smoothing of the region's dense curves at inference, in frames (0: none)."""
     emotion_content: bool = False
     """Whether the region carries emotion, so evaluation's ``emotion_accuracy`` applies to it."""
+    closure: Closure | None = None
+    """The region's lip closure (mouth regions), so evaluation's ``bilabial_closure`` applies."""
 
 
 class Character(StrictModel):
@@ -106,6 +116,9 @@ class Character(StrictModel):
                             f"controller {name!r}{via} is already in {first_label} ({key_path(first_loc)}); "
                             "a controller belongs to one region",
                         )
+        for r, reg in self.regions.items():
+            if reg.closure is not None and owner.get(reg.closure.controller, ("",))[0] != f"region {r!r}":
+                raise LocatedError(("regions", r, "closure", "controller"), f"closure controller {reg.closure.controller!r} is not a controller of region {r!r}")
         for i, name in enumerate(names):
             if name not in owner:
                 message = f"controller {name!r} is in no region; add it to a region or to 'unused'"

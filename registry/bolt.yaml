@@ -41,6 +41,9 @@ regions:
       - ctrl_jaw.*
       - ctrl_lipBand*
       - ctrl_mouthCorner_?.pull
+    closure:  # lips shut on p, b, m
+      controller: ctrl_lipBand.close
+      closed_above: 0.8
   tongue:
     controllers:
       - ctrl_tongue.*

@@ -53,6 +53,9 @@ regions:
       - lip_*
       - lips_ctl.*
       - mouth_corner_*
+    closure:  # lips shut on p, b, m
+      controller: lips_ctl.press
+      closed_above: 0.8
   tongue:
     controllers:
       - tongue_ctl.*

@@ -48,8 +48,8 @@ CAST = (
 
 # Seconds of dialogue per emotion sequence and number of held-out pick-up lines, per size.
 SIZES: dict[str, tuple[float, int]] = {
-    "small": (22.0, 4),  # about 3,000 frames per character at 24 fps
-    "paper": (75.0, 6),  # about 9,500 frames per character at 24 fps, as in the paper
+    "small": (22.0, 12),  # about 3,500 frames per character at 24 fps; two pick-ups per emotion
+    "paper": (75.0, 12),  # about 10,000 frames per character at 24 fps, as in the paper
 }
 
 

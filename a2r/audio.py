@@ -1,0 +1,141 @@
+"""Audio features for the nets: a log-mel spectrogram whose columns are aligned to animation frames.
+
+The mel hop is chosen so that exactly ``mels_per_frame`` columns fall in one animation frame at
+the character's fps: the audio is resampled to ``hop * fps * mels_per_frame`` Hz, near
+``sample_rate``. A shot's features are one array of its frames' windows laid end to end with
+their overlap shared: frame ``i`` of the shot sees columns ``[i * mpf, i * mpf + window)``, the
+window centred on the frame's time. Nets run on whole shots (or chunks) of this array, so the
+STFT runs once per shot, never per window. Spectrograms are cached by the audio's sha256 and the
+settings, as ``.npy`` files read without pickle.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from a2r.atomic import atomic_path
+from a2r.audio_io import load_audio
+
+SILENCE_DB = -100.0  # log-mel value of digital silence (the floor of ``power_to_db`` below)
+
+
+class FeatureConfig(BaseModel):
+    """Settings of the log-mel features (``features`` in params.yaml)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    sample_rate: int = Field(16000, gt=0)  # nominal rate; the real one is aligned to the fps
+    n_mels: int = Field(40, gt=0)
+    n_fft: int = Field(512, gt=0)
+    mels_per_frame: int = Field(4, gt=0)  # mel columns per animation frame
+    window_frames: int = Field(12, ge=2)  # animation frames one window spans (0.5 s at 24 fps)
+    fmin: float = Field(60.0, ge=0)
+    fmax: float = Field(7600.0, gt=0)
+
+    @model_validator(mode="after")
+    def _check(self) -> FeatureConfig:
+        if self.window_frames % 2:
+            raise ValueError("window_frames must be even (the window is centred on its frame)")
+        if self.fmax > self.sample_rate / 2:
+            raise ValueError(f"fmax {self.fmax:g} is above the Nyquist frequency of {self.sample_rate} Hz")
+        return self
+
+    @property
+    def window(self) -> int:
+        """Mel columns in one frame's window (odd, so it has a centre column)."""
+        return self.window_frames * self.mels_per_frame + 1
+
+    def hop(self, fps: float) -> int:
+        """Samples per mel column at ``fps``."""
+        return max(1, round(self.sample_rate / (fps * self.mels_per_frame)))
+
+    def rate(self, fps: float) -> int:
+        """The sample rate the audio is resampled to, so the hop lands on frame boundaries."""
+        return round(self.hop(fps) * fps * self.mels_per_frame)
+
+    def digest(self, fps: float) -> str:
+        """Names a cached spectrogram: every setting that changes it."""
+        return hashlib.sha256(json.dumps([self.model_dump(), self.rate(fps), self.hop(fps)], sort_keys=True).encode()).hexdigest()[:16]
+
+
+def log_mel(samples: np.ndarray, sample_rate: int, hop: int, config: FeatureConfig) -> np.ndarray:
+    """(n_mels, M) log-mel power in dB; column j is centred on sample ``j * hop``."""
+    import librosa  # numba compiles on first import: keep it off the import path of the CLI
+
+    mel = librosa.feature.melspectrogram(
+        y=samples.astype(np.float32),
+        sr=sample_rate,
+        n_fft=config.n_fft,
+        hop_length=hop,
+        n_mels=config.n_mels,
+        fmin=config.fmin,
+        fmax=config.fmax,
+        center=True,
+    )
+    return librosa.power_to_db(mel, ref=1.0, amin=10 ** (SILENCE_DB / 10), top_db=None).astype(np.float32)
+
+
+def shot_windows(mel: np.ndarray, hop: int, sample_rate: int, fps: float, n_frames: int, offset_s: float, config: FeatureConfig) -> np.ndarray:
+    """(n_mels, (n_frames - 1) * mpf + window): the shot's windows, frame i centred at column i * mpf + W // 2.
+
+    Frame ``i`` is at audio time ``offset_s + i / fps``; columns before the audio or after its
+    end are silence, so a window at a shot's edge sees what the microphone heard: nothing.
+    """
+    mpf, half = config.mels_per_frame, config.window // 2
+    columns = np.arange((n_frames - 1) * mpf + config.window) - half  # relative to frame 0's centre
+    times = offset_s + columns / (fps * mpf)
+    index = np.rint(times * sample_rate / hop).astype(np.int64)
+    inside = (index >= 0) & (index < mel.shape[1])
+    out = np.full((mel.shape[0], len(columns)), SILENCE_DB, dtype=np.float32)
+    out[:, inside] = mel[:, index[inside]]
+    return out
+
+
+@dataclass(frozen=True)
+class FeatureCache:
+    """Spectrograms on disk, one ``.npy`` per audio sha256 and settings digest."""
+
+    folder: Path
+
+    def spectrogram(self, audio_path: Path, audio_sha256: str, fps: float, config: FeatureConfig) -> np.ndarray:
+        """The (n_mels, M) log-mel of an audio file at ``fps``, computed once and then read back."""
+        path = self.folder / f"{audio_sha256}-{config.digest(fps)}.npy"
+        if path.is_file():
+            return np.load(path, allow_pickle=False)
+        audio = load_audio(audio_path, config.rate(fps))
+        if audio.info.sha256 != audio_sha256:
+            raise ValueError(f"{audio_path}: audio changed since ingest (sha256 {audio.info.sha256[:12]}, table says {audio_sha256[:12]}); run `a2r ingest`")
+        mel = log_mel(audio.samples, audio.sample_rate, config.hop(fps), config)
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as handle:
+                np.save(handle, mel, allow_pickle=False)
+        return mel
+
+
+@dataclass(frozen=True)
+class MelStats:
+    """Per-mel-bin mean and standard deviation, measured on training shots only."""
+
+    mean: np.ndarray  # (n_mels,)
+    std: np.ndarray  # (n_mels,)
+
+    @classmethod
+    def fit(cls, windows: list[np.ndarray]) -> MelStats:
+        stacked = np.concatenate(windows, axis=1)  # (n_mels, total columns)
+        return cls(stacked.mean(axis=1), np.maximum(stacked.std(axis=1), 1e-3))
+
+    def apply(self, windows: np.ndarray) -> np.ndarray:
+        return ((windows - self.mean[:, None]) / self.std[:, None]).astype(np.float32)
+
+    def to_json(self) -> dict:
+        return {"mean": self.mean.tolist(), "std": self.std.tolist()}
+
+    @classmethod
+    def from_json(cls, data: dict) -> MelStats:
+        return cls(np.asarray(data["mean"], dtype=np.float32), np.asarray(data["std"], dtype=np.float32))

@@ -1,0 +1,147 @@
+"""A region's training data: per shot, aligned mel windows and the animator's curves, normalised.
+
+Built from the ingest tables (``data/tables/<character>*.parquet``) and the shots' audio. Values
+are normalised by each controller's registry range to [0, 1] (the unit every metric is in), slopes
+likewise per frame. Shots marked ``holdout`` are the test split, never seen in training; a fixed
+share of the others, chosen by a hash of their name, is the validation split for early stopping.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from a2r.audio import FeatureCache, FeatureConfig, MelStats, shot_windows
+from a2r.ingest import ProjectPaths
+from a2r.progress import track
+from a2r.rig import Character
+from a2r.tables import emotion_columns
+
+
+class DataError(ValueError):
+    """The tables cannot feed a region's training (no shots, no controllers, no held-out shot...)."""
+
+
+@dataclass
+class ShotData:
+    """One shot of one region: features and targets, frame ``i`` being ``start_frame + i``."""
+
+    name: str
+    start_frame: int
+    emotion: np.ndarray  # (E,) emotion weights
+    windows: np.ndarray  # (n_mels, (T - 1) * mpf + W) log-mel, normalised once stats are known
+    values: np.ndarray  # (T, K) range-normalised controller values
+    is_key: np.ndarray  # (T, K) bool
+    in_slope: np.ndarray  # (T, K) range-normalised per frame, NaN off keys
+    out_slope: np.ndarray  # (T, K)
+    phones: list[tuple[float, float, str]] = field(default_factory=list)  # seconds from frame 0
+    offset_s: float = 0.0
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.values)
+
+
+@dataclass
+class RegionData:
+    """Everything one character x region trains and evaluates on."""
+
+    character: str
+    region: str
+    fps: float
+    controllers: list[str]
+    ranges: np.ndarray  # (K, 2) registry min and max
+    emotions: list[str]
+    features: FeatureConfig
+    train: list[ShotData]
+    val: list[ShotData]
+    test: list[ShotData]
+    mel_stats: MelStats
+    table_digest: str
+
+    @property
+    def n_controllers(self) -> int:
+        return len(self.controllers)
+
+    def denormalise(self, values: np.ndarray) -> np.ndarray:
+        """Range-normalised values (…, K) back to rig units."""
+        low, high = self.ranges[:, 0], self.ranges[:, 1]
+        return low + values * (high - low)
+
+
+def _in_val(name: str, share: float) -> bool:
+    """A stable pseudo-random split: the same shot always lands on the same side."""
+    return int(hashlib.sha256(name.encode()).hexdigest()[:8], 16) / 0xFFFFFFFF < share
+
+
+def _pivot(rows: pd.DataFrame, column: str, controllers: list[str], n_frames: int) -> np.ndarray:
+    """(T, K) of one column of a shot's long rows (rows sorted by controller then frame)."""
+    out = np.full((n_frames, len(controllers)), np.nan)
+    for k, (_, group) in enumerate(rows.groupby("controller", sort=False)):
+        out[:, k] = group[column].to_numpy(dtype=float)
+    return out
+
+
+def _read_phones(path: Path, offset_s: float) -> list[tuple[float, float, str]]:
+    """Timed phones (seconds of audio) shifted to seconds from the shot's first frame."""
+    document = json.loads(path.read_text(encoding="utf-8"))
+    return [(float(p["start"]) - offset_s, float(p["end"]) - offset_s, str(p["phone"])) for p in document["phones"]]
+
+
+def load_region(paths: ProjectPaths, character: Character, region: str, features: FeatureConfig, val_share: float, cache: FeatureCache) -> RegionData:
+    """Read a character's tables and the region's shots; compute (or reuse) their features."""
+    name = character.character
+    frames_path, shots_path = paths.frames_table(name), paths.shots_table(name)
+    if not frames_path.is_file() or not shots_path.is_file():
+        raise DataError(f"no tables for {name!r} in {paths.tables}: run `a2r ingest` first")
+    wanted = character.region_controllers(region)
+    frames = pd.read_parquet(frames_path, filters=[("controller", "in", wanted)])
+    shots = pd.read_parquet(shots_path).sort_values("shot").reset_index(drop=True)
+    controllers = [c for c in wanted if c in set(frames["controller"].unique())]
+    if not controllers:
+        raise DataError(f"{name} {region}: none of the region's controllers is keyed in any shot")
+    if not shots["holdout"].any():
+        raise DataError(f"{name}: no shot is marked `holdout: true` in its shot.yaml; evaluation needs whole held-out shots")
+    ranges = np.array([(character.controller(c).min, character.controller(c).max) for c in controllers])
+    span = ranges[:, 1] - ranges[:, 0]
+    emotions = emotion_columns(character.emotions)
+    order = {c: i for i, c in enumerate(controllers)}
+    frames = frames.assign(k=frames["controller"].map(order)).sort_values(["shot", "k", "frame"], kind="stable")
+    by_shot = dict(tuple(frames.groupby("shot", sort=False)))
+
+    data: dict[str, list[ShotData]] = {"train": [], "val": [], "test": []}
+    for shot in track(shots.itertuples(index=False), len(shots), f"features {name} {region}"):
+        rows = by_shot[shot.shot]
+        n = int(shot.n_frames)
+        spectrogram = cache.spectrogram(paths.shots / name / shot.audio_path, shot.audio_sha256, character.fps, features)
+        hop, rate = features.hop(character.fps), features.rate(character.fps)
+        windows = shot_windows(spectrogram, hop, rate, character.fps, n, float(shot.audio_offset_s), features)
+        values = (_pivot(rows, "value", controllers, n) - ranges[:, 0]) / span
+        phones = _read_phones(paths.shots / name / shot.phones_path, float(shot.audio_offset_s)) if isinstance(shot.phones_path, str) else []
+        item = ShotData(
+            name=shot.shot,
+            start_frame=int(shot.start_frame),
+            emotion=np.array([getattr(shot, e) for e in emotions], dtype=np.float32),
+            windows=windows,
+            values=values.astype(np.float32),
+            is_key=_pivot(rows, "is_key", controllers, n).astype(bool),
+            in_slope=(_pivot(rows, "in_slope", controllers, n) / span).astype(np.float32),
+            out_slope=(_pivot(rows, "out_slope", controllers, n) / span).astype(np.float32),
+            phones=phones,
+            offset_s=float(shot.audio_offset_s),
+        )
+        split = "test" if shot.holdout else "val" if _in_val(shot.shot, val_share) else "train"
+        data[split].append(item)
+    if not data["train"] or not data["val"]:
+        raise DataError(f"{name}: {len(data['train'])} training and {len(data['val'])} validation shots; need at least one of each")
+
+    stats = MelStats.fit([s.windows for s in data["train"]])
+    for shot in data["train"] + data["val"] + data["test"]:
+        shot.windows = stats.apply(shot.windows)
+    report = json.loads(paths.report(name).read_text(encoding="utf-8"))
+    return RegionData(name, region, character.fps, controllers, ranges, list(character.emotions), features, data["train"], data["val"], data["test"], stats, report["table_digest"])

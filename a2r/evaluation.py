@@ -1,0 +1,185 @@
+"""Evaluation of a trained region on its held-out shots: the metrics of the design's section 7.
+
+Every value is range-normalised (a controller's registry range is 1), so regions and rigs
+compare. The baselines are measured in the same call on the same split: the training mean
+pose, a ridge regression from the same audio window, and key reduction of the model's own dense
+curve as the baseline for key placement.
+
+- ``value_rmse``: dense decoder output vs the animator's per-frame values;
+- ``curve_rmse``: the delivered keyed curve (keys at KeyNet's frames, values from the dense
+  curve, KeyNet's slopes, evaluated as Maya evaluates fixed tangents) vs the animator's;
+- ``key_f1``: key frames against the animator's within +-1 frame (one-to-one matches), per
+  controller over all held-out shots, averaged over the controllers the animators key;
+- ``key_density_ratio``: keys delivered / keys the animators set, over the held-out shots;
+- ``emotion_accuracy`` (regions with emotion content): each held-out shot decoded with each
+  emotion in turn; the share of (shot, emotion) pairs whose mean pose lies nearest the animators'
+  mean pose for that emotion (training shots, by their strongest emotion);
+- ``bilabial_closure`` (regions with a ``closure`` controller, shots with phones): the share of
+  P, B, M phones during which the delivered closure curve is above its ``closed_above`` level.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from a2r.atomic import write_text_atomic
+from a2r.bundle import Prediction, RegionModel
+from a2r.dataset import RegionData, ShotData
+from a2r.keyreduce import ReduceConfig, reduce_values
+from a2r.rig import Region
+
+BILABIALS = frozenset({"P", "B", "M", "EM"})
+RIDGE_LAMBDAS = (0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0)
+
+
+@dataclass(frozen=True)
+class ShotResult:
+    """One held-out shot: the model's prediction and its delivered keyed curves (T, K)."""
+
+    shot: ShotData
+    prediction: Prediction
+    delivered: np.ndarray
+
+
+def rmse(errors: list[np.ndarray]) -> float:
+    """Root mean square over every frame and controller of a list of (T, K) errors."""
+    flat = np.concatenate([e.ravel() for e in errors])
+    return float(np.sqrt(np.mean(flat**2)))
+
+
+def match_keys(predicted: np.ndarray, animator: np.ndarray, tolerance: int = 1) -> int:
+    """How many predicted key frames pair one-to-one with an animator key within ``tolerance`` frames."""
+    i = j = matched = 0
+    while i < len(predicted) and j < len(animator):
+        if abs(int(predicted[i]) - int(animator[j])) <= tolerance:
+            matched, i, j = matched + 1, i + 1, j + 1
+        elif predicted[i] < animator[j]:
+            i += 1
+        else:
+            j += 1
+    return matched
+
+
+def key_scores(predicted: list[list[np.ndarray]], animator: list[np.ndarray]) -> tuple[float, float]:
+    """(mean F1 over keyed controllers, density ratio); ``predicted[s][k]`` are frames, ``animator[s]`` (T, K) flags."""
+    n_ctl = animator[0].shape[1]
+    f1s, n_pred_total, n_true_total = [], 0, 0
+    for k in range(n_ctl):
+        matched = n_pred = n_true = 0
+        for frames, keys in zip(predicted, animator):
+            truth = np.flatnonzero(keys[:, k])
+            matched += match_keys(frames[k], truth)
+            n_pred, n_true = n_pred + len(frames[k]), n_true + len(truth)
+        n_pred_total, n_true_total = n_pred_total + n_pred, n_true_total + n_true
+        if n_true:
+            f1s.append(2 * matched / (n_pred + n_true))
+    return float(np.mean(f1s)) if f1s else float("nan"), n_pred_total / max(n_true_total, 1)
+
+
+def frame_features(shot: ShotData, mels_per_frame: int, window_frames: int) -> np.ndarray:
+    """(T, n_mels * window_frames): each frame's window, averaged per animation frame (ridge input)."""
+    n_mels = shot.windows.shape[0]
+    blocks = shot.n_frames - 1 + window_frames
+    pooled = shot.windows[:, : blocks * mels_per_frame].reshape(n_mels, blocks, mels_per_frame).mean(-1)  # (n_mels, blocks)
+    index = np.arange(shot.n_frames)[:, None] + np.arange(window_frames)[None, :]  # (T, wf)
+    return pooled[:, index].transpose(1, 0, 2).reshape(shot.n_frames, -1)
+
+
+def ridge_baseline(data: RegionData) -> list[np.ndarray]:
+    """Per test shot (T, K): ridge regression from the audio window, its strength chosen on validation."""
+    mpf, wf = data.features.mels_per_frame, data.features.window_frames
+
+    def design(shots: list[ShotData]) -> tuple[np.ndarray, np.ndarray]:
+        x = np.concatenate([frame_features(s, mpf, wf) for s in shots])
+        return np.hstack([x, np.ones((len(x), 1))]), np.concatenate([s.values for s in shots])
+
+    x, y = design(data.train)
+    x_val, y_val = design(data.val)
+    gram, moment = x.T @ x, x.T @ y
+    best, best_error = None, np.inf
+    for lam in RIDGE_LAMBDAS:
+        w = np.linalg.solve(gram + lam * np.eye(len(gram)), moment)
+        error = float(np.mean((x_val @ w - y_val) ** 2))
+        if error < best_error:
+            best, best_error = w, error
+    return [design([s])[0] @ best for s in data.test]
+
+
+def _closed_share(results: list[ShotResult], index: int, closed_above: float, fps: float) -> float | None:
+    """Share of P/B/M phones during which the delivered closure curve is closed (None: no phones)."""
+    closed = total = 0
+    for result in results:
+        curve = result.delivered[:, index]
+        for start, end, phone in result.shot.phones:
+            if phone.strip().upper().rstrip("012") not in BILABIALS:
+                continue
+            first, last = int(np.ceil(start * fps - 1e-9)), int(np.floor(end * fps + 1e-9))
+            frames = np.arange(first, last + 1) if first <= last else np.array([int(round(0.5 * (start + end) * fps))])
+            frames = frames[(frames >= 0) & (frames < len(curve))]
+            if not len(frames):
+                continue
+            total += 1
+            closed += bool((curve[frames] >= closed_above).any())
+    return closed / total if total else None
+
+
+def _emotion_accuracy(model: RegionModel, data: RegionData) -> float:
+    """Decode each held-out shot with each emotion; share landing nearest that emotion's animator centroid."""
+    n_emotions = len(data.emotions)
+    poses = {e: [s.values.mean(0) for s in data.train if int(np.argmax(s.emotion)) == e] for e in range(n_emotions)}
+    present = [e for e in range(n_emotions) if poses[e]]
+    centroids = np.stack([np.mean(poses[e], axis=0) for e in present])  # (E', K)
+    correct = total = 0
+    for shot in data.test:
+        z = model.latent(shot.windows)
+        for row, e in enumerate(present):
+            pose = model.decode(z, np.eye(n_emotions, dtype=np.float32)[e]).mean(0)
+            correct += int(np.argmin(((centroids - pose) ** 2).sum(1)) == row)
+            total += 1
+    return correct / total
+
+
+def evaluate(model: RegionModel, data: RegionData, region: Region, reduce_tolerance: float, train_seconds: float) -> tuple[dict, list[ShotResult]]:
+    """Every metric on the held-out shots, with the baselines; also the per-shot results for plots."""
+    results = []
+    for shot in data.test:
+        prediction = model.predict(shot.windows, shot.emotion)
+        results.append(ShotResult(shot, prediction, prediction.delivered()))
+    truth = [r.shot.values for r in results]
+    animator_keys = [r.shot.is_key for r in results]
+    key_f1, density = key_scores([r.prediction.key_frames for r in results], animator_keys)
+
+    reduce = ReduceConfig(tolerance=reduce_tolerance)
+    reduced = [[reduce_values(r.prediction.dense[:, k], 0.0, reduce).curve.times.astype(np.int64) for k in range(data.n_controllers)] for r in results]
+    reduce_f1, reduce_density = key_scores(reduced, animator_keys)
+    mean_pose = np.concatenate([s.values for s in data.train]).mean(0)
+
+    metrics: dict[str, float | int | None] = {
+        "value_rmse": rmse([r.prediction.dense - t for r, t in zip(results, truth)]),
+        "curve_rmse": rmse([r.delivered - t for r, t in zip(results, truth)]),
+        "key_f1": key_f1,
+        "key_density_ratio": density,
+        "baseline_mean_rmse": rmse([t - mean_pose for t in truth]),
+        "baseline_ridge_rmse": rmse([p - t for p, t in zip(ridge_baseline(data), truth)]),
+        "baseline_reduce_key_f1": reduce_f1,
+        "baseline_reduce_density_ratio": reduce_density,
+        "emotion_accuracy": _emotion_accuracy(model, data) if region.emotion_content else None,
+        "bilabial_closure": None,
+        "n_train_frames": int(sum(s.n_frames for s in data.train)),
+        "n_val_frames": int(sum(s.n_frames for s in data.val)),
+        "n_test_frames": int(sum(s.n_frames for s in data.test)),
+        "n_test_shots": len(data.test),
+        "train_seconds": float(train_seconds),
+    }
+    if region.closure is not None and region.closure.controller in data.controllers:
+        metrics["bilabial_closure"] = _closed_share(results, data.controllers.index(region.closure.controller), region.closure.closed_above, data.fps)
+    return metrics, results
+
+
+def write_metrics(path: str | Path, metrics: dict) -> None:
+    """``metrics/<character>-<region>.json`` (DVC metrics): keys sorted, nulls for what does not apply."""
+    write_text_atomic(path, json.dumps(metrics, indent=1, sort_keys=True) + "\n")

@@ -1,0 +1,132 @@
+"""One character x region training run, as pure steps: settings, paths, model assembly, reports.
+
+``flows/train.py`` wires these with the loops of ``a2r.training`` into a Prefect flow. Where a
+run keeps its things, under the project root:
+
+- ``.a2r/checkpoints/<character>/<region>/<net>/``: per-epoch checkpoints (resumable);
+- ``.a2r/features/``: cached spectrograms;
+- ``models/<character>-<region>/``: the bundle (``bundle.json`` + ``weights.safetensors``) and
+  ``run.json`` naming the MLflow run that holds it;
+- ``plots/<character>-<region>/``: the evaluation's pictures;
+- ``metrics/<character>-<region>.json``: the evaluation's figures (DVC metrics).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict
+
+from a2r.audio import FeatureCache, FeatureConfig
+from a2r.bundle import RegionModel
+from a2r.config import load_params, section
+from a2r.dataset import RegionData
+from a2r.evaluation import ShotResult
+from a2r.keys import KeyConfig, calibrate_thresholds
+from a2r.nets.audionet import AudioNet, AudioNetConfig
+from a2r.nets.cvae import CVAE, CVAEConfig
+from a2r.nets.keynet import KeyNet, KeyNetConfig
+from a2r.plots import plot_key_timing, plot_losses, plot_shot_curves
+from a2r.training import Checkpoints, History, TrainConfig, fingerprint
+
+SECTIONS = ("features", "train", "cvae", "audionet", "keynet", "keying")
+
+
+class Settings(BaseModel):
+    """Every number a training run reads from params.yaml (defaults where it is silent)."""
+
+    model_config = ConfigDict(frozen=True)
+
+    features: FeatureConfig = FeatureConfig()
+    train: TrainConfig = TrainConfig()
+    cvae: CVAEConfig = CVAEConfig()
+    audionet: AudioNetConfig = AudioNetConfig()
+    keynet: KeyNetConfig = KeyNetConfig()
+    keying: KeyConfig = KeyConfig()  # not `keys`: a model with a `keys` attribute looks like a mapping
+    reduce_tolerance: float = 1e-3  # curves.reduce_tolerance: the key-reduction baseline
+
+    @classmethod
+    def from_params(cls, root: str | Path) -> Settings:
+        params = load_params(Path(root) / "params.yaml")
+        models = {name: cls.model_fields[name].annotation for name in SECTIONS}
+        parts = {name: section(params, name, model) for name, model in models.items()}
+        tolerance = float((params.get("curves") or {}).get("reduce_tolerance", 1e-3))
+        return cls(**parts, reduce_tolerance=tolerance)
+
+    def flat(self) -> dict[str, object]:
+        """``section.key`` -> value, for MLflow params."""
+        out: dict[str, object] = {"curves.reduce_tolerance": self.reduce_tolerance}
+        for name in SECTIONS:
+            out |= {f"{name}.{k}": v for k, v in getattr(self, name).model_dump().items()}
+        return out
+
+
+@dataclass(frozen=True)
+class RunPaths:
+    """Where one character x region keeps its checkpoints, bundle, plots and metrics."""
+
+    root: Path
+    character: str
+    region: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.character}-{self.region}"
+
+    @property
+    def checkpoints(self) -> Path:
+        return self.root / ".a2r" / "checkpoints" / self.character / self.region
+
+    @property
+    def bundle(self) -> Path:
+        return self.root / "models" / self.name
+
+    @property
+    def plots(self) -> Path:
+        return self.root / "plots" / self.name
+
+    @property
+    def metrics(self) -> Path:
+        return self.root / "metrics" / f"{self.name}.json"
+
+
+def feature_cache(root: str | Path) -> FeatureCache:
+    return FeatureCache(Path(root) / ".a2r" / "features")
+
+
+def net_checkpoints(paths: RunPaths, net: str, data: RegionData, settings: Settings, config: BaseModel, *upstream: str) -> Checkpoints:
+    """A net's checkpoint folder, fingerprinted by the data, its settings and what it was trained on."""
+    tag = fingerprint(net, data.table_digest, data.controllers, settings.features.model_dump(), settings.train.model_dump(), config.model_dump(), *upstream)
+    return Checkpoints(paths.checkpoints / net, tag)
+
+
+def key_thresholds(keynet: KeyNet, data: RegionData, keys: KeyConfig) -> np.ndarray:
+    """Per-controller key thresholds calibrated on the validation shots (unseen by KeyNet's updates)."""
+    with torch.no_grad():
+        probabilities = [torch.sigmoid(keynet(torch.from_numpy(s.windows)[None])[0][..., 0]).numpy() for s in data.val]
+    return calibrate_thresholds(probabilities, [s.is_key for s in data.val], keys.min_spacing)
+
+
+def assemble(data: RegionData, smooth_sigma: float, settings: Settings, cvae: CVAE, audionet: AudioNet, keynet: KeyNet) -> RegionModel:
+    """The trained nets and everything needed to use them, as one model."""
+    thresholds = key_thresholds(keynet, data, settings.keying)
+    return RegionModel(
+        data.character, data.region, data.fps, data.controllers, data.ranges, data.emotions, data.features, data.mel_stats,
+        smooth_sigma, settings.keying, thresholds, data.table_digest, cvae, audionet, keynet,
+    )
+
+
+def write_plots(model: RegionModel, results: list[ShotResult], histories: list[History], folder: Path) -> list[Path]:
+    """The evaluation's PNGs: curves and key timing on the held-out shot with most keys, and the losses."""
+    folder.mkdir(parents=True, exist_ok=True)
+    result = max(results, key=lambda r: (int(r.shot.is_key.sum()), r.shot.name))
+    shot, prediction = result.shot, result.prediction
+    title = f"{model.character} {model.region}: held-out shot {shot.name}"
+    curves, timing, losses = folder / "curves.png", folder / "key-timing.png", folder / "losses.png"
+    plot_shot_curves(model.controllers, shot.values, shot.is_key, prediction.dense, result.delivered, prediction.key_frames, shot.start_frame, curves, title)
+    plot_key_timing(model.controllers, prediction.key_probability, shot.is_key, prediction.key_frames, model.thresholds, shot.start_frame, timing, title)
+    plot_losses({h.net: h.epochs for h in histories}, losses)
+    return [curves, timing, losses]

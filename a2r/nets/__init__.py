@@ -1,0 +1,1 @@
+"""The paper's three nets, one module each; every net exposes its config with defaults."""

@@ -1,0 +1,114 @@
+"""The ``train`` flow: wiring of ``a2r.training`` and ``a2r.evaluation`` into Prefect tasks.
+
+Per character x region: ``features`` -> (``train-cvae`` -> ``train-audionet``) concurrently with
+``train-keynet`` -> ``evaluate`` -> ``log``. The ``train-character`` flow runs it for each region.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from prefect import flow, get_run_logger, task
+from prefect.cache_policies import NO_CACHE
+from prefect.task_runners import ThreadPoolTaskRunner
+
+from a2r.atomic import write_text_atomic
+from a2r.bundle import RegionModel
+from a2r.dataset import RegionData, load_region
+from a2r.evaluation import evaluate, write_metrics
+from a2r.experiment import RunPaths, Settings, assemble, feature_cache, net_checkpoints, write_plots
+from a2r.ingest import ProjectPaths
+from a2r.nets.audionet import AudioNet
+from a2r.nets.cvae import CVAE
+from a2r.nets.keynet import KeyNet
+from a2r.rig import load_registry
+from a2r.tracking import log_training
+from a2r.training import History, share_cores, train_audionet, train_cvae, train_keynet
+
+
+@dataclass(frozen=True)
+class RegionResult:
+    character: str
+    region: str
+    metrics: dict
+    run_id: str
+    plots: list[Path]
+    bundle: Path
+
+
+@task(name="features", cache_policy=NO_CACHE)
+def features(root: str, character: str, region: str, settings: Settings) -> RegionData:
+    paths = ProjectPaths.at(root)
+    rig = load_registry(paths.registry)[character]
+    return load_region(paths, rig, region, settings.features, settings.train.val_share, feature_cache(root))
+
+
+@task(name="train-cvae", cache_policy=NO_CACHE)
+def cvae_task(data: RegionData, settings: Settings, paths: RunPaths) -> tuple[CVAE, History]:
+    return train_cvae(data, settings.cvae, settings.train, net_checkpoints(paths, "cvae", data, settings, settings.cvae))
+
+
+@task(name="train-audionet", cache_policy=NO_CACHE)
+def audionet_task(data: RegionData, cvae: tuple[CVAE, History], settings: Settings, paths: RunPaths) -> tuple[AudioNet, History]:
+    upstream = net_checkpoints(paths, "cvae", data, settings, settings.cvae).fingerprint
+    checkpoints = net_checkpoints(paths, "audionet", data, settings, settings.audionet, settings.cvae.model_dump(), upstream)
+    return train_audionet(data, cvae[0], settings.audionet, settings.train, checkpoints)
+
+
+@task(name="train-keynet", cache_policy=NO_CACHE)
+def keynet_task(data: RegionData, settings: Settings, paths: RunPaths) -> tuple[KeyNet, History]:
+    return train_keynet(data, settings.keynet, settings.train, net_checkpoints(paths, "keynet", data, settings, settings.keynet))
+
+
+@task(name="evaluate", cache_policy=NO_CACHE)
+def evaluate_task(data: RegionData, cvae: tuple[CVAE, History], audionet: tuple[AudioNet, History], keynet: tuple[KeyNet, History], settings: Settings, paths: RunPaths, train_seconds: float) -> tuple[RegionModel, dict, list[Path]]:
+    rig = load_registry(ProjectPaths.at(paths.root).registry)[data.character]
+    model = assemble(data, rig.regions[data.region].smooth_sigma, settings, cvae[0], audionet[0], keynet[0])
+    metrics, results = evaluate(model, data, rig.regions[data.region], settings.reduce_tolerance, train_seconds)
+    write_metrics(paths.metrics, metrics)
+    model.save(paths.bundle)
+    return model, metrics, write_plots(model, results, [cvae[1], audionet[1], keynet[1]], paths.plots)
+
+
+@task(name="log", cache_policy=NO_CACHE)
+def log_task(paths: RunPaths, settings: Settings, histories: list[History], metrics: dict, plots: list[Path], digest: str) -> str:
+    losses = {h.net.split()[-1]: h.epochs for h in histories}
+    tags = {"table_digest": digest, **{f"{h.net.split()[-1]}.resumed_from": str(h.resumed_from) for h in histories if h.resumed_from is not None}}
+    artifacts = {"plots": plots, "bundle": [paths.bundle / "bundle.json", paths.bundle / "weights.safetensors"], "metrics": [paths.metrics]}
+    run_id = log_training(paths.root, paths.character, paths.region, settings.flat(), losses, metrics, tags, artifacts)
+    write_text_atomic(paths.bundle / "run.json", json.dumps({"run_id": run_id}) + "\n")
+    return run_id
+
+
+@flow(name="train", flow_run_name="train {character} {region}", task_runner=ThreadPoolTaskRunner(max_workers=2))
+def train_region(root: str, character: str, region: str) -> RegionResult:
+    """Train, evaluate and log one character x region."""
+    settings = Settings.from_params(root)
+    paths = RunPaths(Path(root).resolve(), character, region)
+    data = features(root, character, region, settings)
+    started = time.perf_counter()
+    keynet = keynet_task.submit(data, settings, paths)  # independent of the other two: runs beside them
+    cvae = cvae_task.submit(data, settings, paths)
+    audionet = audionet_task.submit(data, cvae, settings, paths)
+    cvae_result, audionet_result, keynet_result = cvae.result(), audionet.result(), keynet.result()
+    train_seconds = time.perf_counter() - started
+    _, metrics, plots = evaluate_task(data, cvae_result, audionet_result, keynet_result, settings, paths, train_seconds)
+    run_id = log_task(paths, settings, [cvae_result[1], audionet_result[1], keynet_result[1]], metrics, plots, data.table_digest)
+    get_run_logger().info("%s %s: value_rmse %.4f, key_f1 %.3f, MLflow run %s", character, region, metrics["value_rmse"], metrics["key_f1"], run_id)
+    return RegionResult(character, region, metrics, run_id, plots, paths.bundle)
+
+
+@flow(name="train-character", flow_run_name="train {character}")
+def train_character(root: str, character: str, regions: list[str] | None = None) -> list[RegionResult]:
+    """Every region of a character (or the ones asked for), one after the other."""
+    rig = load_registry(ProjectPaths.at(root).registry)[character]
+    return [train_region(root, character, region) for region in regions or list(rig.regions)]
+
+
+def run_training(root: str | Path, character: str, regions: list[str] | None = None) -> list[RegionResult]:
+    """Run the flow, the two concurrent branches each on half of the cores."""
+    share_cores(2)
+    return train_character(str(Path(root).resolve()), character, regions)
