@@ -14,7 +14,7 @@ flow (extraction of shots in parallel, the rest after). Layout under the project
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -211,8 +211,11 @@ class IngestSummary:
         return sorted(set(self.extracted) & set(self.accepted)) + self.removed
 
 
-def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSummary) -> IngestSummary:
-    """Concatenate every accepted shot's rows into the character's tables and write them atomically."""
+def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSummary, fresh: Mapping[str, pd.DataFrame] | None = None) -> IngestSummary:
+    """Concatenate every accepted shot's rows into the character's tables and write them atomically.
+
+    ``fresh`` holds the rows of shots this run stored, by shot id: used as they are, not read back.
+    """
     name = character.character
     records = sorted((json.loads(p.read_text(encoding="utf-8")) for p in (paths.tables / name / "shots").glob("*.json")), key=lambda r: r["shot"])
     summary.accepted = [r["shot"] for r in records]
@@ -227,7 +230,8 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
     if problems:  # every record was validated when its shot was accepted: this is a bug, not bad data
         raise RuntimeError(f"per-shot table of {name!r} fails validation: {'; '.join(map(str, problems[:5]))}")
 
-    parts = [pd.read_parquet(paths.part(name, r["shot"])) for r in records]
+    fresh = fresh or {}
+    parts = [fresh[r["shot"]] if r["shot"] in fresh else pd.read_parquet(paths.part(name, r["shot"])) for r in records]
     frames = pd.concat(parts, ignore_index=True) if parts else _empty_frames()
     summary.dropped = unkeyed_controllers(frames) if len(frames) else {c: "no accepted shot" for c in face_controllers(character)}
     frames = frames[~frames["controller"].isin(list(summary.dropped))].reset_index(drop=True)

@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pandera.pandas as pa
+import pyarrow
+import pyarrow.parquet as pq
 from pandera.dtypes import DataType
 from pandera.engines import pandas_engine
 from pandera.typing import Series
@@ -171,8 +173,10 @@ def write_parquet(frame: pd.DataFrame, path: Path) -> None:
     time for nothing, since animation values rarely repeat.
     """
     text = [c for c in frame.columns if pd.api.types.is_string_dtype(frame[c]) or frame[c].dtype == object]
+    # One conversion thread: a table this size converts faster than threads start.
+    table = pyarrow.Table.from_pandas(frame, preserve_index=False, nthreads=1)
     with atomic_path(path) as tmp:
-        frame.to_parquet(tmp, index=False, compression="zstd", use_dictionary=text)
+        pq.write_table(table, tmp, compression="zstd", use_dictionary=text)
 
 
 def table_digest(frames: pd.DataFrame, shots: pd.DataFrame) -> str:

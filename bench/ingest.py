@@ -91,7 +91,7 @@ def phases(root: Path) -> dict:
     t0 = time.perf_counter()
     for outcome in outcomes:
         store_outcome(paths, "mira", outcome)
-    rebuild_tables(paths, character, IngestSummary("mira"))
+    rebuild_tables(paths, character, IngestSummary("mira"), {o.delivery.shot_id: o.frames for o in outcomes})
     timing["write"] = time.perf_counter() - t0
     seconds = sum(timing.values())
     return {

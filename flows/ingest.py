@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pandas as pd
 from prefect import flow, get_run_logger, task
 from prefect.cache_policies import NO_CACHE
 from prefect.events import emit_event
@@ -45,8 +46,8 @@ def store(paths: ProjectPaths, character: str, outcome: ShotOutcome) -> None:
 
 
 @task(name="rebuild-tables", cache_policy=NO_CACHE)
-def rebuild(paths: ProjectPaths, character: Character, summary: IngestSummary) -> IngestSummary:
-    return rebuild_tables(paths, character, summary)
+def rebuild(paths: ProjectPaths, character: Character, summary: IngestSummary, fresh: dict[str, pd.DataFrame]) -> IngestSummary:
+    return rebuild_tables(paths, character, summary, fresh)
 
 
 @task(name="record-versions", cache_policy=NO_CACHE)
@@ -62,18 +63,21 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
         plan = plan_ingest(paths, name)
         summary = IngestSummary(name, skipped=[d.shot_id for d in plan.unchanged + plan.unchanged_quarantined], removed=plan.removed)
         futures = [extract.submit(d, character, config) for d in plan.extract]
+        fresh = {}  # rows of the shots accepted now, handed to the rebuild rather than read back
         for future in track(as_completed(futures), len(futures), f"extract {name}"):
             outcome = future.result()
             store(paths, name, outcome)
             summary.add(outcome)
-            if not outcome.accepted:
+            if outcome.accepted:
+                fresh[outcome.delivery.shot_id] = outcome.frames
+            else:
                 logger.warning("quarantined %s: %s", outcome.delivery.shot_id, "; ".join(map(str, outcome.problems)))
         for shot_id in plan.removed:
             forget_shot(paths, name, shot_id)
         summary.extracted.sort()
         # Nothing new: keep the tables as they are (byte for byte) and report from the last run.
         if plan.extract or plan.removed or summary_from_report(paths, summary) is None:
-            rebuild(paths, character, summary)
+            rebuild(paths, character, summary, fresh)
         summary.collect_quarantine(paths, plan)
     return summary
 

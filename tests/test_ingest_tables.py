@@ -1,12 +1,20 @@
-"""The controller-frames table checks flag exactly the rows their pandas definitions flag."""
+"""The controller-frames table checks flag exactly the rows their pandas definitions flag; tables
+rebuilt from rows in memory are the tables rebuilt from the stored parts."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from a2r.config import IngestConfig
+from a2r.extract import extract_shot
+from a2r.ingest import IngestSummary, ProjectPaths, plan_ingest, rebuild_tables, store_outcome
+from a2r.rig import load_character
 from a2r.tables import ControllerFrames, validation_problems
+from tests.deliveries import write_project, write_shot
 
 
 def _table(seed: int) -> pd.DataFrame:
@@ -67,3 +75,20 @@ def test_text_columns_must_hold_text() -> None:
     frames.loc[3, "controller"] = 7
     problems = validation_problems(frames, ControllerFrames)
     assert {p.row for p in problems if p.check.startswith("dtype(")} == {3}
+
+
+def test_rebuild_from_fresh_rows_writes_the_tables_of_the_parts(tmp_path: Path) -> None:
+    root = write_project(tmp_path)
+    for i in range(3):
+        write_shot(root, f"sh{i:03d}", n_frames=30 + 5 * i, seed=i)
+    paths = ProjectPaths.at(root)
+    character = load_character(paths.registry / "toy.yaml")
+    outcomes = [extract_shot(d, character, IngestConfig()) for d in plan_ingest(paths, "toy").extract]
+    for outcome in outcomes:
+        store_outcome(paths, "toy", outcome)
+    written = {}
+    for fresh in ({}, {o.delivery.shot_id: o.frames for o in outcomes[1:]}):
+        summary = rebuild_tables(paths, character, IngestSummary("toy"), fresh)
+        tables = (paths.frames_table("toy"), paths.shots_table("toy"), paths.report("toy"))
+        written[len(fresh)] = (summary, [p.read_bytes() for p in tables])
+    assert written[0] == written[2]
