@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+import pyarrow
 
 from a2r.audio_io import AudioError, load_audio, peak_dbfs
 from a2r.config import IngestConfig
@@ -116,15 +117,20 @@ def controller_frames(clip: Clip, character: Character, shot_id: str, start: int
     # Frame-major order: (shot, frame, controller) like the table's contract.
     return pd.DataFrame(
         {
-            "shot": pd.Series([shot_id] * (n * len(names)), dtype="str"),
+            "shot": _text([shot_id], np.zeros(n * len(names), dtype=np.int64)),
             "frame": np.repeat(frames, len(names)),
-            "controller": pd.Series(np.tile(np.array(names, dtype=object), n), dtype="str"),
+            "controller": _text(names, np.tile(np.arange(len(names)), n)),
             "value": values.T.ravel(),
             "is_key": is_key.T.ravel(),
             "in_slope": in_slope.T.ravel(),
             "out_slope": out_slope.T.ravel(),
         }
     )
+
+
+def _text(words: list[str], picks: np.ndarray) -> pd.Series:
+    """A str column of ``words[picks]``, gathered by Arrow (a few times faster than from Python strings)."""
+    return pd.Series(pyarrow.array(words, pyarrow.large_string()).take(picks), dtype="str")
 
 
 def extract_shot(delivery: Delivery, character: Character, config: IngestConfig) -> ShotOutcome:
