@@ -1,7 +1,7 @@
 """The ``ingest`` flow: wiring of ``a2r.ingest`` into Prefect tasks.
 
-Per character: lock -> plan -> extract changed shots (concurrent tasks) -> store outcomes ->
-rebuild tables -> record with DVC -> emit ``a2r.shots.ingested``.
+Per character: lock -> plan -> extract and store changed shots (concurrent tasks) -> rebuild
+tables -> record with DVC -> emit ``a2r.shots.ingested``.
 """
 
 from __future__ import annotations
@@ -36,13 +36,11 @@ EVENT = "a2r.shots.ingested"
 
 
 @task(name="extract-shot", task_run_name="extract {delivery.shot_id}", cache_policy=NO_CACHE)
-def extract(delivery: Delivery, character: Character, config: IngestConfig) -> ShotOutcome:
-    return extract_shot(delivery, character, config)
-
-
-@task(name="store-outcome", task_run_name="store {outcome.delivery.shot_id}", cache_policy=NO_CACHE)
-def store(paths: ProjectPaths, character: str, outcome: ShotOutcome) -> None:
-    store_outcome(paths, character, outcome)
+def extract(paths: ProjectPaths, delivery: Delivery, character: Character, config: IngestConfig) -> ShotOutcome:
+    """Extract one shot and store its outcome on the task's thread (shots write to files of their own)."""
+    outcome = extract_shot(delivery, character, config)
+    store_outcome(paths, character.character, outcome)
+    return outcome
 
 
 @task(name="rebuild-tables", cache_policy=NO_CACHE)
@@ -62,11 +60,10 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
     with character_lock(paths, name, config.lock_timeout_s):
         plan = plan_ingest(paths, name)
         summary = IngestSummary(name, skipped=[d.shot_id for d in plan.unchanged + plan.unchanged_quarantined], removed=plan.removed)
-        futures = [extract.submit(d, character, config) for d in plan.extract]
+        futures = [extract.submit(paths, d, character, config) for d in plan.extract]
         fresh = {}  # rows of the shots accepted now, handed to the rebuild rather than read back
         for future in track(as_completed(futures), len(futures), f"extract {name}"):
             outcome = future.result()
-            store(paths, name, outcome)
             summary.add(outcome)
             if outcome.accepted:
                 fresh[outcome.delivery.shot_id] = outcome.frames
