@@ -53,6 +53,7 @@ class Tangent(StrEnum):
 
 
 _TYPE_CODE = {kind: code for code, kind in enumerate(Tangent)}  # row order used by resolve_tangents
+_KIND_OF_CODE = tuple(Tangent)
 
 
 class Infinity(StrEnum):
@@ -99,6 +100,7 @@ class Curve:
     kind: CurveKind = CurveKind.UNITLESS
     _resolved: tuple = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
     _spans: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
+    _codes: tuple = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
     _times: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
     _values: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
 
@@ -146,15 +148,25 @@ class Curve:
     def _span_kinds(self) -> np.ndarray:
         """Per span (key i to i+1): curved, linear, step or stepnext; cached like the handles."""
         if self._spans is None:
-            kinds = [
-                _SPAN_STEP if a.out_type is Tangent.STEP
-                else _SPAN_STEPNEXT if a.out_type is Tangent.STEPNEXT
-                else _SPAN_LINEAR if a.out_type is Tangent.LINEAR and b.in_type is Tangent.LINEAR
-                else _SPAN_CURVED
-                for a, b in zip(self.keys[:-1], self.keys[1:])
-            ]
-            object.__setattr__(self, "_spans", np.array(kinds, dtype=np.int8))
+            in_codes, out_codes = self._type_codes()
+            out, next_in = out_codes[:-1], in_codes[1:]
+            linear = _TYPE_CODE[Tangent.LINEAR]
+            kinds = np.select(
+                [out == _TYPE_CODE[Tangent.STEP], out == _TYPE_CODE[Tangent.STEPNEXT], (out == linear) & (next_in == linear)],
+                [_SPAN_STEP, _SPAN_STEPNEXT, _SPAN_LINEAR],
+                _SPAN_CURVED,
+            )
+            object.__setattr__(self, "_spans", kinds.astype(np.int8))
         return self._spans
+
+    def _type_codes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every key's in and out tangent type as its ``_TYPE_CODE``; read from the keys once."""
+        if self._codes is None:
+            n = len(self.keys)
+            in_codes = np.fromiter((_TYPE_CODE[k.in_type] for k in self.keys), dtype=np.int8, count=n)
+            out_codes = np.fromiter((_TYPE_CODE[k.out_type] for k in self.keys), dtype=np.int8, count=n)
+            object.__setattr__(self, "_codes", (in_codes, out_codes))
+        return self._codes
 
     def tangents(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(in slopes, out slopes, in handle lengths, out handle lengths), computed once per curve."""
@@ -267,47 +279,48 @@ def resolve_tangents(curve: Curve) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
         spline[0], spline[-1] = secants[0], secants[-1]
         spline[1:-1] = (v[2:] - v[:-2]) / (t[2:] - t[:-2])
 
-    near = np.zeros(n, dtype=bool)
-    if n > 1:
+    def near() -> np.ndarray:
         close = np.abs(np.diff(v)) <= CLAMPED_TOLERANCE
-        near[1:] |= close
-        near[:-1] |= close
-    auto = _auto_slopes(t, v)
+        flags = np.zeros(n, dtype=bool)
+        flags[1:] |= close
+        flags[:-1] |= close
+        return flags
 
-    zero = np.zeros(n)
-
-    def side(codes: np.ndarray, secant: np.ndarray, plateau_flat: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+    def side(codes: np.ndarray, secant: np.ndarray, outside: bool, vectors: list[tuple[float, float] | None]) -> tuple[np.ndarray, np.ndarray]:
+        # Each key takes its own type's slope; only the types present are computed.
         rows = {
-            Tangent.FIXED: fixed,
-            Tangent.LINEAR: secant,
-            Tangent.FLAT: zero,
-            Tangent.STEP: zero,
-            Tangent.STEPNEXT: zero,
-            Tangent.SPLINE: spline,
-            Tangent.CLAMPED: np.where(near, 0.0, spline),
-            Tangent.PLATEAU: np.where(plateau_flat, 0.0, spline),
-            Tangent.AUTO: auto,
-            Tangent.SLOW: 0.5 * spline,
-            Tangent.FAST: 2.0 * spline,
+            Tangent.LINEAR: lambda: secant,
+            Tangent.FLAT: lambda: 0.0,
+            Tangent.STEP: lambda: 0.0,
+            Tangent.STEPNEXT: lambda: 0.0,
+            Tangent.SPLINE: lambda: spline,
+            Tangent.CLAMPED: lambda: np.where(near(), 0.0, spline),
+            Tangent.PLATEAU: lambda: np.where(_plateau_flat(t, v, outside), 0.0, spline),
+            Tangent.AUTO: lambda: _auto_slopes(t, v),
+            Tangent.SLOW: lambda: 0.5 * spline,
+            Tangent.FAST: lambda: 2.0 * spline,
         }
-        # One row per tangent type in _TYPE_CODE order; each key picks its own type's row.
-        by_type = np.stack([rows[kind] for kind in Tangent])
-        return by_type[codes, np.arange(n)]
+        slope = np.zeros(n)
+        length = (span_next if outside else span_prev).copy()
+        for code in np.unique(codes).tolist():
+            at = codes == code
+            kind = _KIND_OF_CODE[code]
+            if kind is Tangent.FIXED:  # a fixed side keeps its own vector
+                for i in np.flatnonzero(at).tolist():
+                    slope[i] = _fixed_slope(vectors[i])
+                    if vectors[i] is not None:
+                        length[i] = vectors[i][0]
+            else:
+                row = rows[kind]()
+                slope[at] = row[at] if isinstance(row, np.ndarray) else row
+        return slope, length
 
-    in_codes = np.fromiter((_TYPE_CODE[k.in_type] for k in keys), dtype=np.int8, count=n)
-    out_codes = np.fromiter((_TYPE_CODE[k.out_type] for k in keys), dtype=np.int8, count=n)
-    in_fixed = np.array([_fixed_slope(k.in_tangent) if k.in_type is Tangent.FIXED else 0.0 for k in keys])
-    out_fixed = np.array([_fixed_slope(k.out_tangent) if k.out_type is Tangent.FIXED else 0.0 for k in keys])
-    in_slope = side(in_codes, secant_prev, _plateau_flat(t, v, outside=False), in_fixed)
-    out_slope = side(out_codes, secant_next, _plateau_flat(t, v, outside=True), out_fixed)
-
-    in_len = span_prev.copy()
-    out_len = span_next.copy()
-    for i, k in enumerate(keys):
-        if k.in_type is Tangent.FIXED and k.in_tangent is not None:
-            in_len[i] = k.in_tangent[0]
-        if k.out_type is Tangent.FIXED and k.out_tangent is not None:
-            out_len[i] = k.out_tangent[0]
+    in_codes, out_codes = curve._type_codes()
+    fixed = _TYPE_CODE[Tangent.FIXED]
+    in_vectors = [k.in_tangent for k in keys] if (in_codes == fixed).any() else []
+    out_vectors = [k.out_tangent for k in keys] if (out_codes == fixed).any() else []
+    in_slope, in_len = side(in_codes, secant_prev, False, in_vectors)
+    out_slope, out_len = side(out_codes, secant_next, True, out_vectors)
     return in_slope, out_slope, in_len, out_len
 
 
