@@ -168,30 +168,31 @@ def ingest(
         raise typer.Exit(EXIT_QUARANTINED)
 
 
-# The metrics of the train/evaluate table: (key, heading, format).
-METRIC_COLUMNS = (
-    ("value_rmse", "value rmse", "{:.4f}"),
-    ("baseline_ridge_rmse", "ridge", "{:.4f}"),
-    ("baseline_mean_rmse", "mean pose", "{:.4f}"),
-    ("curve_rmse", "curve rmse", "{:.4f}"),
-    ("key_f1", "key F1", "{:.3f}"),
-    ("baseline_reduce_key_f1", "reduce F1", "{:.3f}"),
-    ("key_density_ratio", "key density", "{:.2f}"),
-    ("emotion_accuracy", "emotion acc", "{:.0%}"),
-    ("bilabial_closure", "bilabials", "{:.0%}"),
-    ("train_seconds", "train s", "{:.0f}"),
+# The rows of the train/evaluate table: (metric key, label, format).
+METRIC_ROWS = (
+    ("value_rmse", "value rmse (dense)", "{:.4f}"),
+    ("baseline_ridge_rmse", "  baseline: ridge on audio", "{:.4f}"),
+    ("baseline_mean_rmse", "  baseline: mean pose", "{:.4f}"),
+    ("curve_rmse", "curve rmse (keys)", "{:.4f}"),
+    ("key_f1", "key F1 (+-1 frame)", "{:.3f}"),
+    ("baseline_reduce_key_f1", "  baseline: key reduction", "{:.3f}"),
+    ("key_density_ratio", "key density / animators'", "{:.2f}"),
+    ("baseline_reduce_density_ratio", "  baseline: key reduction", "{:.2f}"),
+    ("emotion_accuracy", "emotion accuracy", "{:.0%}"),
+    ("bilabial_closure", "bilabials closed", "{:.0%}"),
+    ("n_test_frames", "held-out frames", "{:,}"),
+    ("train_seconds", "training seconds", "{:.0f}"),
 )
 
 
 def metrics_table(title: str, rows: list[tuple[str, dict]]) -> Table:
-    """Per region: the model's figures beside the baselines measured in the same run."""
+    """One column per region: the model's figures with the baselines measured in the same run below them."""
     table = Table(title=title)
-    table.add_column("region")
-    for _, heading, _ in METRIC_COLUMNS:
-        table.add_column(heading, justify="right")
-    for region, metrics in rows:
-        cells = ["-" if metrics.get(key) is None else fmt.format(metrics[key]) for key, _, fmt in METRIC_COLUMNS]
-        table.add_row(region, *cells)
+    table.add_column("metric")
+    for region, _ in rows:
+        table.add_column(region, justify="right")
+    for key, label, fmt in METRIC_ROWS:
+        table.add_row(label, *("-" if m.get(key) is None else fmt.format(m[key]) for _, m in rows))
     return table
 
 

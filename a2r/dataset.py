@@ -74,9 +74,14 @@ class RegionData:
         return low + values * (high - low)
 
 
-def _in_val(name: str, share: float) -> bool:
-    """A stable pseudo-random split: the same shot always lands on the same side."""
-    return int(hashlib.sha256(name.encode()).hexdigest()[:8], 16) / 0xFFFFFFFF < share
+def validation_shots(names: list[str], share: float) -> set[str]:
+    """A pseudo-random but stable validation split: the ``share`` of shots with the lowest name hashes.
+
+    At least one shot, and never all of them: early stopping needs both sides.
+    """
+    ranked = sorted(names, key=lambda n: hashlib.sha256(n.encode()).hexdigest())
+    count = min(max(1, round(share * len(names))), len(names) - 1)
+    return set(ranked[:count])
 
 
 def _pivot(rows: pd.DataFrame, column: str, controllers: list[str], n_frames: int) -> np.ndarray:
@@ -115,6 +120,7 @@ def load_region(paths: ProjectPaths, character: Character, region: str, features
     by_shot = dict(tuple(frames.groupby("shot", sort=False)))
 
     data: dict[str, list[ShotData]] = {"train": [], "val": [], "test": []}
+    val = validation_shots(shots.loc[~shots["holdout"], "shot"].tolist(), val_share)
     for shot in track(shots.itertuples(index=False), len(shots), f"features {name} {region}"):
         rows = by_shot[shot.shot]
         n = int(shot.n_frames)
@@ -135,7 +141,7 @@ def load_region(paths: ProjectPaths, character: Character, region: str, features
             phones=phones,
             offset_s=float(shot.audio_offset_s),
         )
-        split = "test" if shot.holdout else "val" if _in_val(shot.shot, val_share) else "train"
+        split = "test" if shot.holdout else "val" if shot.shot in val else "train"
         data[split].append(item)
     if not data["train"] or not data["val"]:
         raise DataError(f"{name}: {len(data['train'])} training and {len(data['val'])} validation shots; need at least one of each")

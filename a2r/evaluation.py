@@ -109,7 +109,7 @@ def ridge_baseline(data: RegionData) -> list[np.ndarray]:
     return [design([s])[0] @ best for s in data.test]
 
 
-def _closed_share(results: list[ShotResult], index: int, closed_above: float, fps: float) -> float | None:
+def closed_share(results: list[ShotResult], index: int, closed_above: float, fps: float) -> float | None:
     """Share of P/B/M phones during which the delivered closure curve is closed (None: no phones)."""
     closed = total = 0
     for result in results:
@@ -127,7 +127,7 @@ def _closed_share(results: list[ShotResult], index: int, closed_above: float, fp
     return closed / total if total else None
 
 
-def _emotion_accuracy(model: RegionModel, data: RegionData) -> float:
+def emotion_accuracy_of(model: RegionModel, data: RegionData) -> float:
     """Decode each held-out shot with each emotion; share landing nearest that emotion's animator centroid."""
     n_emotions = len(data.emotions)
     poses = {e: [s.values.mean(0) for s in data.train if int(np.argmax(s.emotion)) == e] for e in range(n_emotions)}
@@ -167,7 +167,7 @@ def evaluate(model: RegionModel, data: RegionData, region: Region, reduce_tolera
         "baseline_ridge_rmse": rmse([p - t for p, t in zip(ridge_baseline(data), truth)]),
         "baseline_reduce_key_f1": reduce_f1,
         "baseline_reduce_density_ratio": reduce_density,
-        "emotion_accuracy": _emotion_accuracy(model, data) if region.emotion_content else None,
+        "emotion_accuracy": emotion_accuracy_of(model, data) if region.emotion_content else None,
         "bilabial_closure": None,
         "n_train_frames": int(sum(s.n_frames for s in data.train)),
         "n_val_frames": int(sum(s.n_frames for s in data.val)),
@@ -176,7 +176,7 @@ def evaluate(model: RegionModel, data: RegionData, region: Region, reduce_tolera
         "train_seconds": float(train_seconds),
     }
     if region.closure is not None and region.closure.controller in data.controllers:
-        metrics["bilabial_closure"] = _closed_share(results, data.controllers.index(region.closure.controller), region.closure.closed_above, data.fps)
+        metrics["bilabial_closure"] = closed_share(results, data.controllers.index(region.closure.controller), region.closure.closed_above, data.fps)
     return metrics, results
 
 

@@ -45,8 +45,14 @@ def experiment_id(mlflow_client, root: str | Path, character: str) -> str:
     found = mlflow_client.get_experiment_by_name(name)
     if found is not None:
         return found.experiment_id
-    location = None if os.environ.get("MLFLOW_TRACKING_URI") else (Path(root).resolve() / ".a2r" / "mlartifacts" / name).as_uri()
-    return mlflow_client.create_experiment(name, artifact_location=location)
+    return mlflow_client.create_experiment(name, artifact_location=artifact_location(tracking_uri(root), name))
+
+
+def artifact_location(uri: str, experiment: str) -> str | None:
+    """Artifacts of a SQLite store go in ``mlartifacts/`` beside the database; a server picks its own."""
+    if not uri.startswith("sqlite:///"):
+        return None
+    return (Path(uri.removeprefix("sqlite:///")).parent / "mlartifacts" / experiment).resolve().as_uri()
 
 
 def log_training(

@@ -47,6 +47,7 @@ class TrainConfig(BaseModel):
     val_share: float = Field(0.15, gt=0, lt=1)  # share of training shots kept for early stopping
     max_epochs: int = Field(200, gt=0)
     patience: int = Field(25, gt=0)  # epochs without a better validation loss before stopping
+    lr_patience: int = Field(10, gt=0)  # ...and before halving the learning rate on the way there
     lr: float = Field(2e-3, gt=0)
     weight_decay: float = Field(1e-4, ge=0)
     frames_per_batch: int = Field(256, gt=0)  # C-VAE batches, in frames
@@ -189,6 +190,9 @@ def fit(
                 best = {k: v.detach().clone() for k, v in model.state_dict().items()}
             else:
                 bad_epochs += 1
+                if bad_epochs % config.lr_patience == 0:  # a plateau: take smaller steps
+                    for group in optimizer.param_groups:
+                        group["lr"] *= 0.5
             if checkpoints:
                 checkpoints.save(model, optimizer, rng, generator, history, bad_epochs, best)
             advance(f"loss {total / max(count, 1):.4f} val {val:.4f}")

@@ -46,21 +46,33 @@ def features(root: str, character: str, region: str, settings: Settings) -> Regi
     return load_region(paths, rig, region, settings.features, settings.train.val_share, feature_cache(root))
 
 
+def _report(history: History) -> None:
+    if history.resumed_from is not None:
+        get_run_logger().info("%s: resumed after epoch %d from its checkpoint", history.net, history.resumed_from)
+    get_run_logger().info("%s: best validation loss %.5f at epoch %d of %d", history.net, history.best_val, history.best_epoch, len(history.epochs))
+
+
 @task(name="train-cvae", cache_policy=NO_CACHE)
 def cvae_task(data: RegionData, settings: Settings, paths: RunPaths) -> tuple[CVAE, History]:
-    return train_cvae(data, settings.cvae, settings.train, net_checkpoints(paths, "cvae", data, settings, settings.cvae))
+    model, history = train_cvae(data, settings.cvae, settings.train, net_checkpoints(paths, "cvae", data, settings, settings.cvae))
+    _report(history)
+    return model, history
 
 
 @task(name="train-audionet", cache_policy=NO_CACHE)
 def audionet_task(data: RegionData, cvae: tuple[CVAE, History], settings: Settings, paths: RunPaths) -> tuple[AudioNet, History]:
     upstream = net_checkpoints(paths, "cvae", data, settings, settings.cvae).fingerprint
     checkpoints = net_checkpoints(paths, "audionet", data, settings, settings.audionet, settings.cvae.model_dump(), upstream)
-    return train_audionet(data, cvae[0], settings.audionet, settings.train, checkpoints)
+    model, history = train_audionet(data, cvae[0], settings.audionet, settings.train, checkpoints)
+    _report(history)
+    return model, history
 
 
 @task(name="train-keynet", cache_policy=NO_CACHE)
 def keynet_task(data: RegionData, settings: Settings, paths: RunPaths) -> tuple[KeyNet, History]:
-    return train_keynet(data, settings.keynet, settings.train, net_checkpoints(paths, "keynet", data, settings, settings.keynet))
+    model, history = train_keynet(data, settings.keynet, settings.train, net_checkpoints(paths, "keynet", data, settings, settings.keynet))
+    _report(history)
+    return model, history
 
 
 @task(name="evaluate", cache_policy=NO_CACHE)

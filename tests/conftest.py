@@ -38,3 +38,19 @@ def prefect_harness():
 
     with prefect_test_harness(server_startup_timeout=120):
         yield
+
+
+@pytest.fixture(scope="session")
+def trainable_project(prefect_harness, tmp_path_factory) -> Path:
+    """An ingested tiny demo project (read it, or copy it with ``copy_project`` before training)."""
+    from tests.training_project import make_project
+
+    return make_project(tmp_path_factory.mktemp("trainable") / "show")
+
+
+@pytest.fixture()
+def mlflow_uri(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
+    """MLflow on a fresh temporary SQLite database for one test."""
+    uri = f"sqlite:///{(tmp_path / 'mlflow.db').as_posix()}"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    return uri

@@ -1,0 +1,89 @@
+"""Audio features: mel columns aligned to animation frames, windows centred on frames, the cache."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from a2r.audio import SILENCE_DB, FeatureCache, FeatureConfig, MelStats, log_mel, shot_windows
+from a2r.audio_io import load_audio
+
+
+@pytest.mark.parametrize("fps", [24.0, 25.0, 30.0, 48.0])
+def test_hop_lands_on_frame_boundaries(fps):
+    config = FeatureConfig()
+    rate, hop = config.rate(fps), config.hop(fps)
+    assert abs(rate - config.sample_rate) / config.sample_rate < 0.01  # close to the nominal rate
+    assert hop * config.mels_per_frame * fps == rate  # exactly mels_per_frame columns per frame
+
+
+def click_track(path, rate: int, seconds: float, at_s: float) -> None:
+    samples = np.zeros(int(rate * seconds), dtype=np.float32)
+    start = int(at_s * rate)
+    samples[start : start + 64] = 0.8 * np.sin(np.arange(64) * 0.7)
+    sf.write(path, samples, rate, subtype="PCM_16")
+
+
+@pytest.mark.parametrize("fps, offset_s", [(24.0, 0.0), (30.0, 0.0), (24.0, 0.25), (23.976, 0.0)])
+def test_each_frame_window_is_centred_on_its_time(tmp_path, fps, offset_s):
+    """A click at the time of frame 70 peaks in the centre column of frame 70's window (NTSC film too)."""
+    config = FeatureConfig()
+    wav = tmp_path / "click.wav"
+    click_track(wav, 22050, 4.0, offset_s + 70 / fps)
+    audio = load_audio(wav, config.rate(fps))
+    mel = log_mel(audio.samples, audio.sample_rate, config.hop(fps), config)
+    windows = shot_windows(mel, config.hop(fps), config.rate(fps), fps, 80, offset_s, config)
+    assert windows.shape == (config.n_mels, 79 * config.mels_per_frame + config.window)
+    loudest = int(np.argmax(windows.mean(axis=0)))
+    centre_of_frame_70 = 70 * config.mels_per_frame + config.window // 2
+    assert abs(loudest - centre_of_frame_70) <= 1
+
+
+def test_windows_outside_the_audio_are_silence(tmp_path):
+    config = FeatureConfig()
+    wav = tmp_path / "short.wav"
+    click_track(wav, 16000, 0.5, 0.2)
+    audio = load_audio(wav, config.rate(24.0))
+    mel = log_mel(audio.samples, audio.sample_rate, config.hop(24.0), config)
+    windows = shot_windows(mel, config.hop(24.0), config.rate(24.0), 24.0, 24, 0.0, config)
+    half = config.window // 2
+    assert (windows[:, : half - 2] == SILENCE_DB).all()  # before the audio starts
+    assert (windows[:, -5:] == SILENCE_DB).all()  # a second of frames, half a second of audio
+
+
+def test_cache_computes_once_and_refuses_changed_audio(tmp_path):
+    config = FeatureConfig()
+    wav = tmp_path / "a.wav"
+    click_track(wav, 16000, 1.0, 0.3)
+    sha = load_audio(wav, 16000).info.sha256
+    cache = FeatureCache(tmp_path / "cache")
+    first = cache.spectrogram(wav, sha, 24.0, config)
+    [stored] = list((tmp_path / "cache").glob("*.npy"))
+    stamp = stored.stat().st_mtime_ns
+    again = cache.spectrogram(wav, sha, 24.0, config)
+    np.testing.assert_array_equal(first, again)
+    assert stored.stat().st_mtime_ns == stamp  # read back, not recomputed
+    other = cache.spectrogram(wav, sha, 30.0, config)  # another fps is another spectrogram
+    assert other.shape[1] != first.shape[1] and len(list((tmp_path / "cache").glob("*.npy"))) == 2
+    click_track(wav, 16000, 1.0, 0.6)
+    with pytest.raises(ValueError, match="audio changed since ingest"):
+        FeatureCache(tmp_path / "fresh").spectrogram(wav, sha, 24.0, config)
+
+
+def test_settings_are_checked():
+    with pytest.raises(ValueError, match="even"):
+        FeatureConfig(window_frames=11)
+    with pytest.raises(ValueError, match="Nyquist"):
+        FeatureConfig(sample_rate=8000, fmax=7600)
+
+
+def test_mel_stats_normalise_and_round_trip_through_json():
+    rng = np.random.default_rng(0)
+    windows = [rng.normal(3.0, 2.0, size=(4, 100)).astype(np.float32) for _ in range(3)]
+    stats = MelStats.fit(windows)
+    normalised = stats.apply(np.concatenate(windows, axis=1))
+    np.testing.assert_allclose(normalised.mean(axis=1), 0, atol=1e-5)
+    np.testing.assert_allclose(normalised.std(axis=1), 1, atol=1e-4)
+    again = MelStats.from_json(stats.to_json())
+    np.testing.assert_allclose(again.apply(windows[0]), stats.apply(windows[0]), rtol=1e-6)

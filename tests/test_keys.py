@@ -1,0 +1,74 @@
+"""Key placement: peaks of the key probability, calibrated thresholds, slopes fitted to the dense curve."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from a2r.curves import Curve, Key, Tangent
+from a2r.keys import calibrate_thresholds, fit_slopes, keyed_curve, peaks, place_keys
+
+
+def test_peaks_are_local_maxima_strongest_first_and_spaced():
+    p = np.array([0.1, 0.9, 0.8, 0.2, 0.5, 0.6, 0.1, 0.7])
+    frames, scores = peaks(p, min_spacing=2)
+    assert frames.tolist() == [1, 7, 5]  # 2 is no local maximum; 4 is not either
+    assert scores.tolist() == [0.9, 0.7, 0.6]
+    frames, _ = peaks(np.array([0.1, 0.9, 0.1, 0.8, 0.1]), min_spacing=3)
+    assert frames.tolist() == [1]  # 3 is too close to the stronger 1
+
+
+def test_place_keys_always_keys_the_ends():
+    p = np.array([0.0, 0.2, 0.9, 0.1, 0.0, 0.4, 0.0])
+    assert place_keys(p, 0.5, 2).tolist() == [0, 2, 6]
+    assert place_keys(p, 0.3, 2).tolist() == [0, 2, 5, 6]
+    assert place_keys(np.zeros(5), 0.5, 2).tolist() == [0, 4]
+
+
+def test_thresholds_reproduce_the_animators_key_count():
+    rng = np.random.default_rng(0)
+    probabilities = [rng.uniform(size=(60, 3)) for _ in range(4)]
+    keys = [rng.uniform(size=(60, 3)) < 0.1 for _ in range(4)]
+    keys[0][:, 2] = keys[1][:, 2] = keys[2][:, 2] = keys[3][:, 2] = False  # never keyed inside
+    thresholds = calibrate_thresholds(probabilities, keys, min_spacing=2)
+    for k in range(2):
+        placed = sum(len(place_keys(p[:, k], thresholds[k], 2)) - 2 for p in probabilities)
+        wanted = sum(int(key[1:-1, k].sum()) for key in keys)
+        assert placed == wanted
+    assert thresholds[2] == np.inf
+
+
+def maya_hermite(frames, values, in_s, out_s, n):
+    """The same keys through the Maya curve engine (fixed tangents as per-frame slopes)."""
+    keys = tuple(Key(float(f), float(v), Tangent.FIXED, Tangent.FIXED, in_tangent=(1.0, float(i)), out_tangent=(1.0, float(o))) for f, v, i, o in zip(frames, values, in_s, out_s))
+    return Curve(keys).sample(np.arange(n, dtype=float))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000))
+def test_keyed_curve_is_what_maya_evaluates(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(5, 60))
+    dense = rng.normal(size=n)
+    frames = np.unique(np.concatenate([[0, n - 1], rng.choice(n, size=min(n, 5), replace=False)]))
+    in_s, out_s = rng.normal(size=len(frames)), rng.normal(size=len(frames))
+    np.testing.assert_allclose(keyed_curve(dense, frames, in_s, out_s), maya_hermite(frames, dense[frames], in_s, out_s, n), atol=1e-9)
+
+
+def test_fitted_slopes_reproduce_a_cubic_span_exactly():
+    t = np.arange(21, dtype=float)
+    dense = 0.002 * (t - 4) ** 3 - 0.03 * t**2 + 0.5
+    frames = np.array([0, 20])
+    prior = np.zeros(21)
+    in_s, out_s = fit_slopes(dense, frames, prior, prior, strength=1e-9)
+    np.testing.assert_allclose(keyed_curve(dense, frames, in_s, out_s), dense, atol=1e-6)
+
+
+def test_slope_prior_holds_where_the_curve_says_nothing():
+    dense = np.array([0.0, 1.0, 0.0, 0.3, 0.3, 0.3, 0.3, 0.3])
+    prior_in, prior_out = np.full(8, 0.25), np.full(8, -0.5)
+    frames = np.array([0, 1, 2, 7])
+    in_s, out_s = fit_slopes(dense, frames, prior_in, prior_out, strength=0.1)
+    assert out_s[0] == -0.5 and in_s[1] == 0.25  # adjacent keys: no frame in between, the priors stay
+    assert abs(in_s[3]) < 0.05 and out_s[2] > 0  # the data win on a long span: it rises, then lies flat

@@ -1,0 +1,113 @@
+"""The train flow end to end on a tiny demo show: real Prefect (test harness), real MLflow on SQLite."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mlflow import MlflowClient
+
+from a2r.bundle import RegionModel
+from a2r.experiment import RunPaths
+from tests.training_project import copy_project
+
+pytestmark = pytest.mark.integration
+
+METRIC_KEYS = {
+    "value_rmse", "curve_rmse", "key_f1", "key_density_ratio", "baseline_mean_rmse", "baseline_ridge_rmse",
+    "baseline_reduce_key_f1", "baseline_reduce_density_ratio", "emotion_accuracy", "bilabial_closure",
+    "n_train_frames", "n_val_frames", "n_test_frames", "n_test_shots", "train_seconds",
+}
+
+
+def task_runs(flow_run_id) -> dict[str, object]:
+    from prefect import get_client
+    from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterId
+
+    with get_client(sync_client=True) as client:
+        runs = client.read_task_runs(flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[flow_run_id])))
+    return {run.name.rsplit("-", 1)[0]: run for run in runs}  # "train-cvae-1a2" -> "train-cvae"
+
+
+@pytest.fixture(scope="module")
+def trained(trainable_project, tmp_path_factory, prefect_harness):
+    """The mouth of the tiny show trained once through the flow, with its own MLflow database."""
+    import os
+
+    root = copy_project(trainable_project, tmp_path_factory.mktemp("train") / "show")
+    uri = f"sqlite:///{(root / 'mlflow.db').as_posix()}"
+    before = os.environ.get("MLFLOW_TRACKING_URI")
+    os.environ["MLFLOW_TRACKING_URI"] = uri
+    try:
+        from flows.train import train_region
+
+        state = train_region(str(root), "mira", "mouth", return_state=True)
+    finally:
+        os.environ.pop("MLFLOW_TRACKING_URI") if before is None else os.environ.__setitem__("MLFLOW_TRACKING_URI", before)
+    return root, uri, state
+
+
+def test_cvae_precedes_audionet_and_keynet_runs_beside_them(trained):
+    _, _, state = trained
+    runs = task_runs(state.state_details.flow_run_id)
+    assert {"features", "train-cvae", "train-audionet", "train-keynet", "evaluate", "log"} <= set(runs)
+    cvae, audionet, keynet = runs["train-cvae"], runs["train-audionet"], runs["train-keynet"]
+    assert all(r.state.is_completed() for r in runs.values())
+    assert cvae.end_time <= audionet.start_time  # AudioNet learns the finished C-VAE's latents
+    assert keynet.start_time < cvae.end_time and cvae.start_time < keynet.end_time  # overlapping
+    assert runs["features"].end_time <= min(cvae.start_time, keynet.start_time)
+    assert max(audionet.end_time, keynet.end_time) <= runs["evaluate"].start_time
+
+
+def test_the_mlflow_run_holds_params_losses_metrics_plots_and_weights(trained):
+    root, uri, state = trained
+    result = state.result()
+    client = MlflowClient(tracking_uri=uri)
+    run = client.get_run(result.run_id)
+    assert run.info.status == "FINISHED"
+    assert run.data.tags["character"] == "mira" and run.data.tags["region"] == "mouth"
+    assert len(run.data.tags["table_digest"]) == 64 and run.data.tags["git_commit"]
+    assert run.data.params["cvae.latent"] == "4" and run.data.params["train.max_epochs"] == "6"
+    assert {k for k in METRIC_KEYS if result.metrics[k] is not None} <= set(run.data.metrics)
+    for net in ("cvae", "audionet", "keynet"):
+        history = client.get_metric_history(result.run_id, f"{net}.val_loss")
+        assert sorted(m.step for m in history) == list(range(len(history))) and len(history) >= 1
+    artifacts = {a.path for folder in ("plots", "bundle", "metrics") for a in client.list_artifacts(result.run_id, folder)}
+    assert {"plots/curves.png", "plots/key-timing.png", "plots/losses.png", "bundle/bundle.json", "bundle/weights.safetensors", "metrics/mira-mouth.json"} <= artifacts
+    local = Path(client.download_artifacts(result.run_id, "plots/curves.png", str(root / "dl")))
+    assert local.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_metrics_file_and_bundle_agree_with_the_run(trained):
+    root, _, state = trained
+    result = state.result()
+    paths = RunPaths(root, "mira", "mouth")
+    metrics = json.loads(paths.metrics.read_text())
+    assert set(metrics) == METRIC_KEYS and metrics == result.metrics
+    assert metrics["bilabial_closure"] is not None and metrics["emotion_accuracy"] is None  # mouth: closure, no emotion content
+    assert metrics["n_test_shots"] == 12 and metrics["n_train_frames"] > 0
+    assert 0 <= metrics["key_f1"] <= 1 and metrics["value_rmse"] > 0
+    assert json.loads((paths.bundle / "run.json").read_text())["run_id"] == result.run_id
+    model = RegionModel.load(paths.bundle)
+    assert model.controllers and model.controllers[0] == "jaw_ctl.open" and len(model.thresholds) == len(model.controllers)
+
+
+def test_a_loaded_bundle_animates_like_the_trained_model(trained, trainable_project):
+    """Saved and reloaded without pickle, the model gives the evaluation's own numbers."""
+    from a2r.dataset import load_region
+    from a2r.evaluation import evaluate
+    from a2r.experiment import Settings, feature_cache
+    from a2r.ingest import ProjectPaths
+    from a2r.rig import load_registry
+
+    root, _, state = trained
+    model = RegionModel.load(RunPaths(root, "mira", "mouth").bundle)
+    rig = load_registry(root / "registry")["mira"]
+    settings = Settings.from_params(root)
+    data = load_region(ProjectPaths.at(root), rig, "mouth", model.features, settings.train.val_share, feature_cache(root))
+    metrics, _ = evaluate(model, data, rig.regions["mouth"], settings.reduce_tolerance, state.result().metrics["train_seconds"])
+    for key in ("value_rmse", "curve_rmse", "key_f1", "baseline_ridge_rmse"):
+        assert metrics[key] == pytest.approx(state.result().metrics[key], rel=1e-6), key
+    assert np.isfinite(metrics["value_rmse"])
