@@ -4,6 +4,9 @@ Builds a delivery for the ``mira`` rig (every face controller keyed every 2-6 fr
 tangents, real WAV audio) of at least 200,000 controller-frames, then measures in one run:
 - the pure pipeline, phase by phase (parse curves, decode audio, evaluate per frame, validate
   with pandera, write the tables), sequentially in this process;
+- the same pure steps with shots extracted and stored by a pool of one process per core (the
+  pool started and warmed first, excluded), then the tables rebuilt here: what the machine's
+  cores give together, not a figure of the flow, which runs extractions on threads;
 - the real Prefect flow end to end on the same delivery (ephemeral server start excluded).
 
 Run: ``python bench/ingest.py [--shots 16] [--frames 500] [--workdir DIR]``.
@@ -12,11 +15,15 @@ Run: ``python bench/ingest.py [--shots 16] [--frames 500] [--workdir DIR]``.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
+import multiprocessing
+import os
 import shutil
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -27,11 +34,11 @@ from a2r.audio_io import load_audio
 from a2r.config import IngestConfig
 from a2r.curves import Clip, Curve, Key, Tangent
 from a2r.env import use_embedded_defaults
-from a2r.extract import controller_frames, extract_shot, face_controllers, frame_range
+from a2r.extract import ShotOutcome, controller_frames, extract_shot, face_controllers, frame_range
 from a2r.formats import read_curves, write_curves
 from a2r.ingest import IngestSummary, ProjectPaths, plan_ingest, rebuild_tables, store_outcome
-from a2r.rig import load_character
-from a2r.shots import load_shot_spec
+from a2r.rig import Character, load_character
+from a2r.shots import Delivery, load_shot_spec
 from a2r.tables import ControllerFrames, validation_problems, write_parquet
 
 HERE = Path(__file__).resolve().parent
@@ -103,6 +110,36 @@ def phases(root: Path) -> dict:
     }
 
 
+@functools.cache
+def _character(root: Path) -> Character:
+    """The rig, loaded once per worker process."""
+    return load_character(root / "registry" / "mira.yaml")
+
+
+def _extract_and_store(root: Path, delivery: Delivery) -> ShotOutcome:
+    """One shot of the process-pool figure, in a worker: extract, store, hand the outcome back."""
+    outcome = extract_shot(delivery, _character(root), IngestConfig())
+    store_outcome(ProjectPaths.at(root), "mira", outcome)
+    return outcome
+
+
+def processes(root: Path) -> dict:
+    """The pure steps with extraction and storing spread over one process per core."""
+    paths = ProjectPaths.at(root)
+    shutil.rmtree(paths.tables, ignore_errors=True)
+    character = load_character(paths.registry / "mira.yaml")
+    deliveries = plan_ingest(paths, "mira").extract
+    workers = os.cpu_count() or 1
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"), initializer=_character, initargs=(paths.root,)) as pool:
+        list(pool.map(_extract_and_store, [paths.root] * workers, deliveries[:workers]))  # start and warm every worker
+        shutil.rmtree(paths.tables, ignore_errors=True)
+        started = time.perf_counter()
+        outcomes = list(pool.map(_extract_and_store, [paths.root] * len(deliveries), deliveries))
+        summary = rebuild_tables(paths, character, IngestSummary("mira"), {o.delivery.shot_id: o.frames for o in outcomes})
+        seconds = time.perf_counter() - started
+    return {"workers": workers, "controller_frames": summary.controller_frames, "seconds": seconds, "controller_frames_per_second": summary.controller_frames / seconds}
+
+
 def flow_run(root: Path) -> dict:
     """The real Prefect flow, after its ephemeral server is up (that start-up is once per process)."""
     from prefect.testing.utilities import prefect_test_harness
@@ -135,6 +172,7 @@ def main() -> int:
         "frames_per_shot": args.frames,
         "delivery_build_seconds": built,
         "pipeline": pure,
+        "pipeline_processes": processes(root),
         "flow": flow_run(root),
         "goal_controller_frames_per_second": 500_000,
     }
