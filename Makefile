@@ -26,20 +26,26 @@ test: setup
 	$(BIN)/python -m pytest -q
 
 # The demo on the embedded default: generate the demo show (two characters, real speech,
-# animator-style keys), ingest it into validated tables versioned with DVC, and show the curve
-# engine on a real Maya file. Training and animation join as their issues land.
+# animator-style keys), ingest it into validated tables versioned with DVC, train and evaluate
+# every region of mira (a table of the metrics against the baselines), and show the curve engine
+# on a real Maya file. Registry, animation and DCC output join as their issues land.
 DEMO_OUT = .a2r/demo
 demo: setup
 	@mkdir -p $(DEMO_OUT)
 	$(BIN)/a2r demo-show --out data/shots --size small --seed 0 --pictures $(DEMO_OUT)
 	$(BIN)/a2r ingest
+	$(BIN)/a2r train mira
 	$(BIN)/a2r reduce tests/fixtures/maya/connected_sphere_anim.ma $(DEMO_OUT)/sphere-reduced.json --plot $(DEMO_OUT)/sphere-reduced.png
-	@echo "Pictures: $(DEMO_OUT)/mira.png $(DEMO_OUT)/bolt.png $(DEMO_OUT)/sphere-reduced.png; tables: data/tables/; Prefect UI: PREFECT_HOME=.a2r/prefect $(BIN)/prefect server start"
+	@echo "Plots: plots/mira-*/ (curves.png, key-timing.png, losses.png), $(DEMO_OUT)/mira.png, $(DEMO_OUT)/bolt.png, $(DEMO_OUT)/sphere-reduced.png"
+	@echo "Metrics: metrics/mira-*.json; models: models/mira-*/; tables: data/tables/"
+	@echo "MLflow UI:  $(BIN)/mlflow ui --backend-store-uri sqlite:///.a2r/mlflow.db"
+	@echo "Prefect UI: PREFECT_HOME=.a2r/prefect $(BIN)/prefect server start"
 
 bench: setup
 	$(BIN)/python bench/curves.py
 	$(BIN)/python bench/ingest.py
 	$(BIN)/python bench/demo_show.py
+	$(BIN)/python bench/train.py
 
 clean:
 	rm -rf .a2r .pytest_cache .hypothesis

@@ -53,6 +53,7 @@ class TrainConfig(BaseModel):
     frames_per_batch: int = Field(256, gt=0)  # C-VAE batches, in frames
     chunk_frames: int = Field(96, gt=1)  # AudioNet and KeyNet see shots cut into chunks this long
     chunks_per_batch: int = Field(8, gt=0)
+    weight_average: float = Field(0.9, ge=0, lt=1)  # per-step decay of the running mean of the weights that is validated and kept (0: off)
     mel_noise: float = Field(0.1, ge=0)  # std of noise added to normalised mels in training: a little data goes further
 
 
@@ -101,9 +102,10 @@ class Checkpoints:
     folder: Path
     fingerprint: str
 
-    def save(self, model: torch.nn.Module, optimizer: torch.optim.Optimizer, rng: np.random.Generator, generator: torch.Generator, history: History, bad_epochs: int, best: dict[str, torch.Tensor]) -> None:
+    def save(self, model: torch.nn.Module, average: dict[str, torch.Tensor], optimizer: torch.optim.Optimizer, rng: np.random.Generator, generator: torch.Generator, history: History, bad_epochs: int, best: dict[str, torch.Tensor]) -> None:
         tensors, optimizer_meta = _optimizer_tensors(optimizer)
         tensors |= {f"model.{k}": v.detach().contiguous() for k, v in model.state_dict().items()}
+        tensors |= {f"average.{k}": v.contiguous() for k, v in average.items()}
         tensors["rng.torch"] = generator.get_state()
         with atomic_path(self.folder / "best.safetensors") as tmp:
             save_file({k: v.contiguous() for k, v in best.items()}, str(tmp))
@@ -121,7 +123,7 @@ class Checkpoints:
         }
         write_text_atomic(self.folder / "last.json", json.dumps(meta) + "\n")  # written last: it commits the epoch
 
-    def resume(self, model: torch.nn.Module, optimizer: torch.optim.Optimizer, rng: np.random.Generator, generator: torch.Generator, history: History) -> tuple[int, dict[str, torch.Tensor]] | None:
+    def resume(self, model: torch.nn.Module, average: dict[str, torch.Tensor], optimizer: torch.optim.Optimizer, rng: np.random.Generator, generator: torch.Generator, history: History) -> tuple[int, dict[str, torch.Tensor]] | None:
         """Load the last checkpoint into the objects; (bad epochs, best weights), or None to start afresh."""
         try:
             meta = json.loads((self.folder / "last.json").read_text(encoding="utf-8"))
@@ -132,6 +134,7 @@ class Checkpoints:
             return None
         tensors = load_file(str(self.folder / "last.safetensors"))
         model.load_state_dict({k[len("model.") :]: v for k, v in tensors.items() if k.startswith("model.")})
+        average.update({k[len("average.") :]: v for k, v in tensors.items() if k.startswith("average.")})
         _restore_optimizer(optimizer, {k: v for k, v in tensors.items() if k.startswith("optim.")}, meta["optimizer"])
         generator.set_state(tensors["rng.torch"])
         rng.bit_generator.state = meta["rng"]
@@ -142,6 +145,10 @@ class Checkpoints:
 
 # ---------------------------------------------------------------------------------------------
 # The loop
+
+
+def _copy(model: torch.nn.Module) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in model.state_dict().items()}
 
 
 def fit(
@@ -159,8 +166,11 @@ def fit(
     generator = torch.Generator().manual_seed(config.seed)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     history = History(name)
-    bad_epochs, best = 0, {k: v.detach().clone() for k, v in model.state_dict().items()}
-    resumed = checkpoints.resume(model, optimizer, rng, generator, history) if checkpoints else None
+    bad_epochs, best = 0, _copy(model)
+    # A running mean of the weights over the last few steps generalises better than the last
+    # step's weights on a small data set; it is what is validated and kept.
+    average = _copy(model)
+    resumed = checkpoints.resume(model, average, optimizer, rng, generator, history) if checkpoints else None
     if resumed is not None:
         bad_epochs, best = resumed
     first = history.epochs[-1]["epoch"] + 1 if history.epochs else 0
@@ -179,22 +189,31 @@ def fit(
                 value.backward()
                 torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)  # one bad chunk must not wreck the weights
                 optimizer.step()
+                with torch.no_grad():
+                    for key, now in model.state_dict().items():
+                        if now.is_floating_point():
+                            average[key].lerp_(now, 1.0 - config.weight_average)
+                        else:
+                            average[key].copy_(now)
                 total, count = total + value.item(), count + 1
             model.eval()
+            current = _copy(model)
+            model.load_state_dict(average)
             with torch.no_grad():
                 # A fixed generator: the validation loss of the VAE must not depend on the epoch's luck.
                 val = float(np.mean([float(loss(b, torch.Generator().manual_seed(0))) for b in val_batches]))
+            model.load_state_dict(current)
             history.epochs.append({"epoch": epoch, "train_loss": total / max(count, 1), "val_loss": val})
             if val < history.best_val:
                 history.best_val, history.best_epoch, bad_epochs = val, epoch, 0
-                best = {k: v.detach().clone() for k, v in model.state_dict().items()}
+                best = {k: v.clone() for k, v in average.items()}
             else:
                 bad_epochs += 1
                 if bad_epochs % config.lr_patience == 0:  # a plateau: take smaller steps
                     for group in optimizer.param_groups:
                         group["lr"] *= 0.5
             if checkpoints:
-                checkpoints.save(model, optimizer, rng, generator, history, bad_epochs, best)
+                checkpoints.save(model, average, optimizer, rng, generator, history, bad_epochs, best)
             advance(f"loss {total / max(count, 1):.4f} val {val:.4f}")
     model.load_state_dict(best)
     model.eval()

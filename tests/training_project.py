@@ -23,8 +23,10 @@ TINY_PARAMS = {
 
 
 def write_params(root: Path, **overrides: dict) -> None:
-    """params.yaml of the tiny project: TINY_PARAMS with ``overrides`` merged per section."""
-    params = {name: {**values, **overrides.get(name, {})} for name, values in TINY_PARAMS.items()}
+    """The repository's params.yaml with TINY_PARAMS, then ``overrides``, merged into its sections."""
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    for name in set(TINY_PARAMS) | set(overrides):
+        params[name] = {**params.get(name, {}), **TINY_PARAMS.get(name, {}), **overrides.get(name, {})}
     (root / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
 
 
