@@ -22,13 +22,16 @@ train:
   seed: 0
   val_share: 0.15         # training shots kept aside for early stopping (by a hash of the name)
   max_epochs: 200
-  patience: 40
+  patience: 40            # epochs without a better validation loss before stopping
+  lr_patience: 10         # ...and before halving the learning rate
   lr: 0.002
   weight_decay: 0.0001
+  weight_average: 0.98    # per-step decay of the running mean of the weights that is validated and kept
   frames_per_batch: 256   # C-VAE
   chunk_frames: 96        # AudioNet and KeyNet train on shots cut into chunks this long
   chunks_per_batch: 8
   mel_noise: 0.0          # std of training-time noise on normalised mels
+  mel_mask_bins: 0        # widest band of mel bins masked per training chunk
 
 cvae:
   latent: 12
@@ -40,6 +43,7 @@ audionet:
   gru: 64
   hidden: 128
   decoded_weight: 4.0     # decoded controller error through the frozen decoder, beside the latent error
+  dropout: 0.0            # on the GRU's input and output, in training
 
 keynet:
   channels: 96

@@ -66,7 +66,7 @@ def log_training(
     artifacts: dict[str, list[Path]],
 ) -> str:
     """One finished run: params, per-epoch losses of each net, metrics, tags and artifact files; returns the run id."""
-    from mlflow.entities import Metric, Param, RunTag
+    from mlflow.entities import Metric, Param
 
     mlflow_client = client(root)
     run = mlflow_client.create_run(

@@ -46,15 +46,16 @@ class TrainConfig(BaseModel):
     seed: int = 0
     val_share: float = Field(0.15, gt=0, lt=1)  # share of training shots kept for early stopping
     max_epochs: int = Field(200, gt=0)
-    patience: int = Field(25, gt=0)  # epochs without a better validation loss before stopping
+    patience: int = Field(40, gt=0)  # epochs without a better validation loss before stopping
     lr_patience: int = Field(10, gt=0)  # ...and before halving the learning rate on the way there
     lr: float = Field(2e-3, gt=0)
     weight_decay: float = Field(1e-4, ge=0)
     frames_per_batch: int = Field(256, gt=0)  # C-VAE batches, in frames
     chunk_frames: int = Field(96, gt=1)  # AudioNet and KeyNet see shots cut into chunks this long
     chunks_per_batch: int = Field(8, gt=0)
-    weight_average: float = Field(0.9, ge=0, lt=1)  # per-step decay of the running mean of the weights that is validated and kept (0: off)
-    mel_noise: float = Field(0.1, ge=0)  # std of noise added to normalised mels in training: a little data goes further
+    weight_average: float = Field(0.98, ge=0, lt=1)  # per-step decay of the running mean of the weights that is validated and kept (0: off)
+    mel_noise: float = Field(0.0, ge=0)  # std of noise added to normalised mels in training
+    mel_mask_bins: int = Field(0, ge=0)  # widest band of mel bins masked per training chunk (0: none)
 
 
 @dataclass
@@ -268,7 +269,7 @@ def slope_targets(shot: ShotData) -> np.ndarray:
 def collate(shots: list[ShotData], picked: list[Chunk], mpf: int, window: int, silence: np.ndarray, latents: list[np.ndarray] | None = None) -> dict[str, torch.Tensor]:
     """Pad chunks to the longest: windows with silence, targets with zeros under a (B, T) mask."""
     longest = max(c.stop - c.start for c in picked)
-    n_mels, n_ctl = shots[0].windows.shape[0], shots[0].values.shape[1]
+    n_ctl = shots[0].values.shape[1]
     columns = (longest - 1) * mpf + window
     windows = np.repeat(np.repeat(silence[None, :, None], len(picked), 0), columns, 2)  # (B, n_mels, cols)
     mask = np.zeros((len(picked), longest), dtype=bool)
@@ -328,12 +329,22 @@ def seeded(build: Callable[[], Model], seed: int) -> Model:
         return build()
 
 
-def augment(windows: torch.Tensor, generator: torch.Generator, noise: float) -> torch.Tensor:
-    """Training-time mel jitter: Gaussian noise plus a random level shift per chunk."""
-    if noise == 0:
-        return windows
-    level = torch.randn((windows.shape[0], 1, 1), generator=generator) * noise
-    return windows + noise * torch.randn(windows.shape, generator=generator) + level
+def augment(windows: torch.Tensor, generator: torch.Generator, config: TrainConfig) -> torch.Tensor:
+    """Training-time mel jitter: noise, a level shift, and a band of mel bins masked, per chunk.
+
+    The mask (SpecAugment's frequency masking) keeps the nets from leaning on one band of a
+    voice they have heard for two minutes.
+    """
+    out = windows
+    if config.mel_noise > 0:
+        level = torch.randn((windows.shape[0], 1, 1), generator=generator) * config.mel_noise
+        out = out + config.mel_noise * torch.randn(windows.shape, generator=generator) + level
+    if config.mel_mask_bins > 0:
+        width = torch.randint(0, config.mel_mask_bins + 1, (windows.shape[0], 1, 1), generator=generator)
+        start = (torch.rand((windows.shape[0], 1, 1), generator=generator) * (windows.shape[1] - width + 1)).floor()
+        bins = torch.arange(windows.shape[1])[None, :, None]
+        out = out.masked_fill((bins >= start) & (bins < start + width), 0.0)  # 0: the training mean
+    return out
 
 
 def _masked_mean(error: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -370,8 +381,8 @@ def train_audionet(data: RegionData, cvae: CVAE, config: AudioNetConfig, train: 
         p.requires_grad_(False)
 
     def loss(batch: dict[str, torch.Tensor], generator: torch.Generator) -> torch.Tensor:
-        windows = augment(batch["windows"], generator, train.mel_noise) if model.training else batch["windows"]
-        z = model(windows, batch["lengths"])  # (B, T, latent)
+        windows = augment(batch["windows"], generator, train) if model.training else batch["windows"]
+        z = model(windows, batch["lengths"], generator)  # (B, T, latent)
         emotion = batch["emotion"][:, None, :].expand(-1, z.shape[1], -1)  # (B, T, E)
         decoded = cvae.decode(z, emotion)  # (B, T, K)
         latent_error = _masked_mean((z - batch["z"]).pow(2), batch["mask"])
@@ -406,7 +417,7 @@ def train_keynet(data: RegionData, config: KeyNetConfig, train: TrainConfig, che
         f"{data.region} keynet",
         model,
         chunk_batches(data, data.train, train),
-        lambda b, g: keynet_loss(model, b, augment(b["windows"], g, train.mel_noise) if model.training else b["windows"]),
+        lambda b, g: keynet_loss(model, b, augment(b["windows"], g, train) if model.training else b["windows"]),
         fixed_batches(chunk_batches(data, data.val, train)),
         train,
         checkpoints,

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from a2r.curves import CLAMPED_TOLERANCE, Curve, Infinity, Key, Tangent

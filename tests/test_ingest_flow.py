@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+from contextlib import chdir
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -19,10 +20,11 @@ pytestmark = pytest.mark.integration
 
 
 def dvc_status(root: Path) -> dict:
+    """DVC's status of what ingest records (the train stages have not run here)."""
     from dvc.repo import Repo
 
-    with Repo(str(root)) as repo:
-        return repo.status(targets=["ingest", "data/shots.dvc"])  # the train stages have not run here
+    with chdir(root), Repo(str(root)) as repo:  # DVC resolves targets against the working directory
+        return repo.status(targets=["ingest", "data/shots.dvc"])
 
 
 def snapshot(folder: Path) -> dict[str, tuple[bytes, int]]:

@@ -177,6 +177,14 @@ BAD = {
     "bad controller name": (_edit("{name: head_ctl.nod,", "{name: head_ctl,"), 10, "controllers[3].name", "'head_ctl' is not a rig attribute 'node.attr'"),
     "bad region name": (_edit("  upper:", "  Upper:"), 16, "regions.Upper", "'Upper' is not a valid name"),
     "empty region": (_edit("    controllers:\n      - brow_*\n", "    controllers: []\n"), 17, "regions.upper.controllers", "at least 1"),
+    "closure outside its region": (
+        _edit("      - lip_ctl.*\n", "      - lip_ctl.*\n    closure: {controller: brow_ctl.raise}\n"),
+        16, "regions.mouth.closure.controller", "closure controller 'brow_ctl.raise' is not a controller of region 'mouth'",
+    ),
+    "closure level out of range": (
+        _edit("      - lip_ctl.*\n", "      - lip_ctl.*\n    closure: {controller: lip_ctl.press, closed_above: 1.5}\n"),
+        16, "regions.mouth.closure.closed_above", "less than or equal to 1",
+    ),
 }
 
 
@@ -198,7 +206,7 @@ def test_every_issue_is_reported(tmp_path):
     message = _error(_write(tmp_path, text))
     assert message.splitlines() == [
         f"{tmp_path / 'toy.yaml'}:2: fps: Input should be greater than 0, got -1",
-        f"{tmp_path / 'toy.yaml'}:19: regions.upper.sigma: unknown key 'sigma' (allowed: controllers, smooth_sigma, emotion_content)",
+        f"{tmp_path / 'toy.yaml'}:19: regions.upper.sigma: unknown key 'sigma' (allowed: controllers, smooth_sigma, emotion_content, closure)",
     ]
 
 

@@ -18,9 +18,9 @@ class CVAEConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    latent: int = Field(8, gt=0)
+    latent: int = Field(12, gt=0)
     hidden: int = Field(128, gt=0)
-    kl_weight: float = Field(0.01, ge=0)  # beta: higher gives a smoother latent, blurrier poses
+    kl_weight: float = Field(3e-4, ge=0)  # beta: higher gives a smoother latent, blurrier poses
 
 
 def _mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:

@@ -24,7 +24,7 @@ class KeyNetConfig(BaseModel):
     context_frames: int = Field(3, ge=0)  # frames of context each side beyond the audio window
     focal_gamma: float = Field(2.0, ge=0)  # focal loss: keys are rare, easy non-keys are down-weighted
     key_alpha: float = Field(0.75, gt=0, lt=1)  # weight of the key class in the focal loss
-    slope_weight: float = Field(1.0, ge=0)
+    slope_weight: float = Field(100.0, ge=0)  # slopes are small numbers (share of range per frame)
 
 
 class KeyNet(nn.Module):
