@@ -34,8 +34,8 @@ demo: setup
 	@mkdir -p $(DEMO_OUT)
 	$(BIN)/a2r demo-show --out data/shots --size small --seed 0 --pictures $(DEMO_OUT)
 	$(BIN)/a2r ingest
-	$(BIN)/a2r train mira
 	$(BIN)/a2r reduce tests/fixtures/maya/connected_sphere_anim.ma $(DEMO_OUT)/sphere-reduced.json --plot $(DEMO_OUT)/sphere-reduced.png
+	$(BIN)/a2r train mira
 	@echo "Plots: plots/mira-*/ (curves.png, key-timing.png, losses.png), $(DEMO_OUT)/mira.png, $(DEMO_OUT)/bolt.png, $(DEMO_OUT)/sphere-reduced.png"
 	@echo "Metrics: metrics/mira-*.json; models: models/mira-*/; tables: data/tables/"
 	@echo "MLflow UI:  $(BIN)/mlflow ui --backend-store-uri sqlite:///.a2r/mlflow.db"
