@@ -55,6 +55,7 @@ keynet:
 keying:
   min_spacing: 2          # frames between keys of one controller, at least
   slope_prior: 0.1        # pull of KeyNet's slopes against the dense curve's shape
+  snap_frames: 1          # a key moves this far at most onto a turning point of the dense curve
 
 # What the pipeline trains: character names from registry/ and their regions (the train stage
 # of dvc.yaml is a matrix over both).

@@ -20,7 +20,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from a2r.atomic import atomic_path, write_text_atomic
 from a2r.audio import FeatureConfig, MelStats
-from a2r.keys import KeyConfig, fit_slopes, keyed_curve, place_keys
+from a2r.keys import KeyConfig, fit_slopes, keyed_curve, place_keys, snap_to_turns
 from a2r.nets.audionet import AudioNet, AudioNetConfig
 from a2r.nets.cvae import CVAE, CVAEConfig
 from a2r.nets.keynet import KeyNet, KeyNetConfig
@@ -79,7 +79,8 @@ class RegionModel:
         with torch.no_grad():
             out = self.keynet(torch.from_numpy(windows)[None])[0].numpy()  # (T, K, 3)
         probability = 1.0 / (1.0 + np.exp(-out[..., 0]))
-        frames = [place_keys(probability[:, k], self.thresholds[k], self.keys.min_spacing) for k in range(len(self.controllers))]
+        spacing = self.keys.min_spacing
+        frames = [snap_to_turns(place_keys(probability[:, k], self.thresholds[k], spacing), dense[:, k], self.keys.snap_frames, spacing) for k in range(len(self.controllers))]
         slopes = [fit_slopes(dense[:, k], f, out[:, k, 1], out[:, k, 2], self.keys.slope_prior) for k, f in enumerate(frames)]
         return Prediction(dense, probability, out[..., 1], out[..., 2], frames, slopes)
 

@@ -281,7 +281,8 @@ def evaluate(
         except DataError as exc:
             _fail(str(exc))
         data.mel_stats = model.mel_stats  # the model's own normalisation, not one refitted on today's tables
-        metrics, results = run_evaluation(model, data, rig.regions[name], settings.reduce_tolerance, 0.0)
+        trained = _json.loads(paths.metrics.read_text(encoding="utf-8")).get("train_seconds") if paths.metrics.is_file() else None
+        metrics, results = run_evaluation(model, data, rig.regions[name], settings.reduce_tolerance, trained)
         write_metrics(paths.metrics, metrics)
         write_plots(model, results, [], paths.plots)
         run_file = paths.bundle / "run.json"

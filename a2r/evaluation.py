@@ -143,8 +143,11 @@ def emotion_accuracy_of(model: RegionModel, data: RegionData) -> float:
     return correct / total
 
 
-def evaluate(model: RegionModel, data: RegionData, region: Region, reduce_tolerance: float, train_seconds: float) -> tuple[dict, list[ShotResult]]:
-    """Every metric on the held-out shots, with the baselines; also the per-shot results for plots."""
+def evaluate(model: RegionModel, data: RegionData, region: Region, reduce_tolerance: float, train_seconds: float | None) -> tuple[dict, list[ShotResult]]:
+    """Every metric on the held-out shots, with the baselines; also the per-shot results for plots.
+
+    ``train_seconds`` is reported as given (None when re-evaluating a model of unknown training).
+    """
     results = []
     for shot in data.test:
         prediction = model.predict(shot.windows, shot.emotion)
@@ -173,7 +176,7 @@ def evaluate(model: RegionModel, data: RegionData, region: Region, reduce_tolera
         "n_val_frames": int(sum(s.n_frames for s in data.val)),
         "n_test_frames": int(sum(s.n_frames for s in data.test)),
         "n_test_shots": len(data.test),
-        "train_seconds": float(train_seconds),
+        "train_seconds": None if train_seconds is None else float(train_seconds),
     }
     if region.closure is not None and region.closure.controller in data.controllers:
         metrics["bilabial_closure"] = closed_share(results, data.controllers.index(region.closure.controller), region.closure.closed_above, data.fps)

@@ -120,7 +120,10 @@ def assemble(data: RegionData, smooth_sigma: float, settings: Settings, cvae: CV
 
 
 def write_plots(model: RegionModel, results: list[ShotResult], histories: list[History], folder: Path) -> list[Path]:
-    """The evaluation's PNGs: curves and key timing on the held-out shot with most keys, and the losses."""
+    """The evaluation's PNGs: curves and key timing on the held-out shot with most keys, and the losses.
+
+    Without ``histories`` (a re-evaluation) the losses plot of the training is left as it is.
+    """
     folder.mkdir(parents=True, exist_ok=True)
     result = max(results, key=lambda r: (int(r.shot.is_key.sum()), r.shot.name))
     shot, prediction = result.shot, result.prediction
@@ -128,5 +131,7 @@ def write_plots(model: RegionModel, results: list[ShotResult], histories: list[H
     curves, timing, losses = folder / "curves.png", folder / "key-timing.png", folder / "losses.png"
     plot_shot_curves(model.controllers, shot.values, shot.is_key, prediction.dense, result.delivered, prediction.key_frames, shot.start_frame, curves, title)
     plot_key_timing(model.controllers, prediction.key_probability, shot.is_key, prediction.key_frames, model.thresholds, shot.start_frame, timing, title)
+    if not histories:
+        return [curves, timing]
     plot_losses({h.net: h.epochs for h in histories}, losses)
     return [curves, timing, losses]

@@ -3,7 +3,8 @@
 Key frames per controller are the local peaks of the key probability that clear a threshold,
 at least ``min_spacing`` frames apart (the strongest peak wins a conflict); the first and last
 frame are always keyed so the curve covers the shot. Thresholds are calibrated per controller on
-validation shots so the model keys as densely as the show's animators do. A key's value comes
+validation shots so the model keys as densely as the show's animators do; a key then moves by up
+to ``snap_frames`` onto a turning point of the dense curve, where animators put their keys. A key's value comes
 from the dense curve; its slopes start from KeyNet's and are fitted so each span follows the dense
 curve; the delivered curve is the Hermite curve through them, which is what Maya evaluates for
 fixed tangents.
@@ -24,6 +25,7 @@ class KeyConfig(BaseModel):
 
     min_spacing: int = Field(2, ge=1)  # frames between two keys of one controller, at least
     slope_prior: float = Field(0.1, gt=0)  # pull of KeyNet's slopes against the dense curve's shape
+    snap_frames: int = Field(1, ge=0)  # a key moves this far at most onto a turning point of the dense curve
 
 
 def peaks(probability: np.ndarray, min_spacing: int) -> tuple[np.ndarray, np.ndarray]:
@@ -45,6 +47,29 @@ def place_keys(probability: np.ndarray, threshold: float, min_spacing: int) -> n
     frames, p = peaks(probability, min_spacing)
     chosen = set(frames[p >= threshold].tolist()) | {0, n - 1}
     return np.array(sorted(chosen), dtype=np.int64)
+
+
+def snap_to_turns(frames: np.ndarray, dense: np.ndarray, reach: int, min_spacing: int) -> np.ndarray:
+    """Move each inner key to the nearest turning point (extreme or hold) of ``dense`` within ``reach`` frames.
+
+    Animators key the extremes; a key one frame off a peak cuts the peak off the delivered curve
+    (a closure that never quite closes). Keys already on a turning point, the first and last
+    key, and moves that would come closer than ``min_spacing`` to a neighbour stay put.
+    """
+    out = np.array(frames, dtype=np.int64)
+    step = np.diff(np.asarray(dense, dtype=float))
+    turning = np.zeros(len(dense), dtype=bool)
+    turning[1:-1] = step[:-1] * step[1:] <= 0
+    nearest_first = sorted(range(-reach, reach + 1), key=lambda d: (abs(d), d))[1:]
+    for i in range(1, len(out) - 1):
+        if turning[out[i]]:
+            continue
+        for offset in nearest_first:
+            frame = out[i] + offset
+            if 0 < frame < len(dense) - 1 and turning[frame] and frame - out[i - 1] >= min_spacing and out[i + 1] - frame >= min_spacing:
+                out[i] = frame
+                break
+    return out
 
 
 def calibrate_thresholds(probabilities: list[np.ndarray], keys: list[np.ndarray], min_spacing: int) -> np.ndarray:

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from a2r.curves import Curve, Key, Tangent
-from a2r.keys import calibrate_thresholds, fit_slopes, keyed_curve, peaks, place_keys
+from a2r.keys import calibrate_thresholds, fit_slopes, keyed_curve, peaks, place_keys, snap_to_turns
 
 
 def test_peaks_are_local_maxima_strongest_first_and_spaced():
@@ -72,3 +72,13 @@ def test_slope_prior_holds_where_the_curve_says_nothing():
     in_s, out_s = fit_slopes(dense, frames, prior_in, prior_out, strength=0.1)
     assert out_s[0] == -0.5 and in_s[1] == 0.25  # adjacent keys: no frame in between, the priors stay
     assert abs(in_s[3]) < 0.05 and out_s[2] > 0  # the data win on a long span: it rises, then lies flat
+
+
+def test_keys_snap_onto_the_nearest_turning_point_within_reach():
+    dense = np.array([0.0, 0.2, 0.6, 1.0, 0.7, 0.3, 0.3, 0.3, 0.5, 0.9])
+    # A key one frame before the peak moves onto it; one on a hold (a turning point) stays.
+    assert snap_to_turns(np.array([0, 2, 6, 9]), dense, 1, 2).tolist() == [0, 3, 6, 9]
+    assert snap_to_turns(np.array([0, 1, 9]), dense, 1, 2).tolist() == [0, 1, 9]  # the peak is two away
+    assert snap_to_turns(np.array([0, 1, 9]), dense, 2, 2).tolist() == [0, 3, 9]
+    assert snap_to_turns(np.array([0, 2, 4, 9]), dense, 1, 2).tolist() == [0, 2, 5, 9]  # 2 -> 3 would crowd 4; 4 -> 5, the hold
+    assert snap_to_turns(np.array([0, 2, 9]), dense, 0, 2).tolist() == [0, 2, 9]  # reach 0: off

@@ -111,3 +111,33 @@ def test_a_loaded_bundle_animates_like_the_trained_model(trained, trainable_proj
     for key in ("value_rmse", "curve_rmse", "key_f1", "baseline_ridge_rmse"):
         assert metrics[key] == pytest.approx(state.result().metrics[key], rel=1e-6), key
     assert np.isfinite(metrics["value_rmse"])
+
+
+def test_a2r_evaluate_rescores_the_bundle_and_logs_to_its_run(trained, monkeypatch):
+    from typer.testing import CliRunner
+
+    from a2r.cli import app
+
+    root, uri, state = trained
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    result = CliRunner().invoke(app, ["evaluate", "mira", "--region", "mouth", "--root", str(root)])
+    assert result.exit_code == 0, result.output
+    assert "value rmse (dense)" in result.output and "baseline: ridge on audio" in result.output
+    metrics = json.loads(RunPaths(root, "mira", "mouth").metrics.read_text())
+    trained_metrics = state.result().metrics
+    assert metrics["value_rmse"] == pytest.approx(trained_metrics["value_rmse"], rel=1e-6)
+    assert metrics["train_seconds"] == trained_metrics["train_seconds"]  # kept from the training
+    history = MlflowClient(tracking_uri=uri).get_metric_history(state.result().run_id, "value_rmse")
+    assert sorted(m.step for m in history) == [0, 1]
+
+
+def test_a2r_evaluate_names_what_is_missing(trained, tmp_path):
+    from typer.testing import CliRunner
+
+    from a2r.cli import app
+
+    root, _, _ = trained
+    result = CliRunner().invoke(app, ["evaluate", "mira", "--region", "tongue", "--root", str(root)])
+    assert result.exit_code == 2 and "no trained model" in result.output and "a2r train mira --region tongue" in result.output
+    result = CliRunner().invoke(app, ["evaluate", "mira", "--region", "ears", "--root", str(root)])
+    assert result.exit_code == 2 and "has no region 'ears'" in result.output
