@@ -159,3 +159,32 @@ def test_training_lowers_the_validation_loss():
     data = toy_region(n_shots=10, n_frames=40)
     _, history = train_keynet(data, KeyNetConfig(channels=8), TrainConfig(max_epochs=15, patience=50, chunk_frames=20, chunks_per_batch=4), None)
     assert history.best_val < history.epochs[0]["val_loss"]
+
+
+def test_augment_is_off_by_default_and_masks_a_band_of_bins_when_asked():
+    from a2r.training import augment
+
+    windows = torch.randn(4, FEATURES.n_mels, 30)
+    torch.testing.assert_close(augment(windows, torch.Generator().manual_seed(0), TrainConfig()), windows)
+    masked = augment(windows, torch.Generator().manual_seed(0), TrainConfig(mel_mask_bins=3))
+    zeroed = (masked == 0).all(dim=2)  # (B, n_mels): whole bins masked over the chunk
+    assert (zeroed.sum(1) <= 3).all() and zeroed.any()
+    torch.testing.assert_close(masked[~zeroed], windows[~zeroed])
+    noisy = augment(windows, torch.Generator().manual_seed(0), TrainConfig(mel_noise=0.1))
+    again = augment(windows, torch.Generator().manual_seed(0), TrainConfig(mel_noise=0.1))
+    torch.testing.assert_close(noisy, again)  # drawn from the run's generator: reproducible
+    assert 0.05 < (noisy - windows).std() < 0.2
+
+
+def test_audionet_dropout_only_in_training_and_from_the_given_generator():
+    torch.manual_seed(0)
+    net = AudioNet(FEATURES, 3, AudioNetConfig(channels=8, gru=6, hidden=10, dropout=0.5))
+    windows = torch.randn(1, FEATURES.n_mels, columns(10))
+    net.train()
+    a = net(windows, generator=torch.Generator().manual_seed(1))
+    b = net(windows, generator=torch.Generator().manual_seed(1))
+    c = net(windows, generator=torch.Generator().manual_seed(2))
+    torch.testing.assert_close(a, b)
+    assert not torch.allclose(a, c)
+    net.eval()
+    torch.testing.assert_close(net(windows, generator=torch.Generator().manual_seed(1)), net(windows))
