@@ -1,12 +1,12 @@
 """Training of a region's three nets: one plain epoch loop, early stopping, resumable checkpoints.
 
 ``fit`` is the only loop. Each epoch it runs the net's loss over shuffled batches, measures the
-validation loss, keeps the best weights, and writes a checkpoint (weights, optimizer moments,
-random states, history) atomically, so a killed run restarted with the same data and settings
-continues from its last finished epoch and ends with the same weights as an unbroken run.
-Randomness comes from a numpy generator (batch order) and a torch generator (VAE noise) owned
-by the run, never from global state, so nets trained on parallel threads do not disturb each
-other.
+validation loss of a running mean of the weights, keeps the best, and writes a checkpoint
+(weights, their running mean, optimizer moments, random states, history) atomically, so a
+killed run restarted with the same data and settings continues from its last finished epoch and
+ends with the same weights as an unbroken run. Randomness comes from a numpy generator (batch
+order) and a torch generator (VAE noise, augmentation, dropout) owned by the run, never from
+global state, so nets trained on parallel threads do not disturb each other.
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ class TrainConfig(BaseModel):
 class History:
     """What a training run did, for the logs and MLflow."""
 
-    net: str
+    net: str  # cvae, audionet or keynet
     epochs: list[dict] = field(default_factory=list)  # {"epoch", "train_loss", "val_loss"}
     best_epoch: int = -1
     best_val: float = float("inf")
@@ -153,7 +153,8 @@ def _copy(model: torch.nn.Module) -> dict[str, torch.Tensor]:
 
 
 def fit(
-    name: str,
+    net: str,
+    region: str,
     model: torch.nn.Module,
     batches: Callable[[np.random.Generator], Iterator[dict[str, torch.Tensor]]],
     loss: Callable[[dict[str, torch.Tensor], torch.Generator], torch.Tensor],
@@ -166,7 +167,7 @@ def fit(
     rng = np.random.default_rng(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    history = History(name)
+    history = History(net)
     bad_epochs, best = 0, _copy(model)
     # A running mean of the weights over the last few steps generalises better than the last
     # step's weights on a small data set; it is what is validated and kept.
@@ -176,7 +177,7 @@ def fit(
         bad_epochs, best = resumed
     first = history.epochs[-1]["epoch"] + 1 if history.epochs else 0
 
-    with progress_bar(config.max_epochs, f"train {name}") as advance:
+    with progress_bar(config.max_epochs, f"train {region} {net}") as advance:
         for _ in range(first):
             advance()
         for epoch in range(first, config.max_epochs):
@@ -357,7 +358,8 @@ def train_cvae(data: RegionData, config: CVAEConfig, train: TrainConfig, checkpo
     """Fit the C-VAE on the training shots' frames."""
     model = seeded(lambda: CVAE(data.n_controllers, len(data.emotions), config), train.seed)
     history = fit(
-        f"{data.region} cvae",
+        "cvae",
+        data.region,
         model,
         frame_batches(data.train, train.frames_per_batch),
         lambda b, g: model.loss(b["values"], b["emotion"], g),
@@ -390,7 +392,7 @@ def train_audionet(data: RegionData, cvae: CVAE, config: AudioNetConfig, train: 
 
     train_set = chunk_batches(data, data.train, train, latents(cvae, data.train))
     val_set = fixed_batches(chunk_batches(data, data.val, train, latents(cvae, data.val)))
-    return model, fit(f"{data.region} audionet", model, train_set, loss, val_set, train, checkpoints)
+    return model, fit("audionet", data.region, model, train_set, loss, val_set, train, checkpoints)
 
 
 def keynet_loss(model: KeyNet, batch: dict[str, torch.Tensor], windows: torch.Tensor) -> torch.Tensor:
@@ -414,7 +416,8 @@ def train_keynet(data: RegionData, config: KeyNetConfig, train: TrainConfig, che
     """Fit KeyNet to the animator's key frames and slopes."""
     model = seeded(lambda: KeyNet(data.features, data.n_controllers, config), train.seed)
     history = fit(
-        f"{data.region} keynet",
+        "keynet",
+        data.region,
         model,
         chunk_batches(data, data.train, train),
         lambda b, g: keynet_loss(model, b, augment(b["windows"], g, train) if model.training else b["windows"]),

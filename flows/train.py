@@ -16,7 +16,6 @@ from prefect.cache_policies import NO_CACHE
 from prefect.task_runners import ThreadPoolTaskRunner
 
 from a2r.atomic import write_text_atomic
-from a2r.bundle import RegionModel
 from a2r.dataset import RegionData, load_region
 from a2r.evaluation import evaluate, write_metrics
 from a2r.experiment import RunPaths, Settings, assemble, feature_cache, net_checkpoints, write_plots
@@ -76,19 +75,19 @@ def keynet_task(data: RegionData, settings: Settings, paths: RunPaths) -> tuple[
 
 
 @task(name="evaluate", cache_policy=NO_CACHE)
-def evaluate_task(data: RegionData, cvae: tuple[CVAE, History], audionet: tuple[AudioNet, History], keynet: tuple[KeyNet, History], settings: Settings, paths: RunPaths, train_seconds: float) -> tuple[RegionModel, dict, list[Path]]:
+def evaluate_task(data: RegionData, cvae: tuple[CVAE, History], audionet: tuple[AudioNet, History], keynet: tuple[KeyNet, History], settings: Settings, paths: RunPaths, train_seconds: float) -> tuple[dict, list[Path]]:
     rig = load_registry(ProjectPaths.at(paths.root).registry)[data.character]
     model = assemble(data, rig.regions[data.region].smooth_sigma, settings, cvae[0], audionet[0], keynet[0])
     metrics, results = evaluate(model, data, rig.regions[data.region], settings.reduce_tolerance, train_seconds)
     write_metrics(paths.metrics, metrics)
     model.save(paths.bundle)
-    return model, metrics, write_plots(model, results, [cvae[1], audionet[1], keynet[1]], paths.plots)
+    return metrics, write_plots(model, results, [cvae[1], audionet[1], keynet[1]], paths.plots)
 
 
 @task(name="log", cache_policy=NO_CACHE)
 def log_task(paths: RunPaths, settings: Settings, histories: list[History], metrics: dict, plots: list[Path], digest: str) -> str:
-    losses = {h.net.split()[-1]: h.epochs for h in histories}
-    tags = {"table_digest": digest, **{f"{h.net.split()[-1]}.resumed_from": str(h.resumed_from) for h in histories if h.resumed_from is not None}}
+    losses = {h.net: h.epochs for h in histories}
+    tags = {"table_digest": digest, **{f"{h.net}.resumed_from": str(h.resumed_from) for h in histories if h.resumed_from is not None}}
     artifacts = {"plots": plots, "bundle": [paths.bundle / "bundle.json", paths.bundle / "weights.safetensors"], "metrics": [paths.metrics]}
     run_id = log_training(paths.root, paths.character, paths.region, settings.flat(), losses, metrics, tags, artifacts)
     write_text_atomic(paths.bundle / "run.json", json.dumps({"run_id": run_id}) + "\n")
@@ -107,7 +106,7 @@ def train_region(root: str, character: str, region: str) -> RegionResult:
     audionet = audionet_task.submit(data, cvae, settings, paths)
     cvae_result, audionet_result, keynet_result = cvae.result(), audionet.result(), keynet.result()
     train_seconds = time.perf_counter() - started
-    _, metrics, plots = evaluate_task(data, cvae_result, audionet_result, keynet_result, settings, paths, train_seconds)
+    metrics, plots = evaluate_task(data, cvae_result, audionet_result, keynet_result, settings, paths, train_seconds)
     run_id = log_task(paths, settings, [cvae_result[1], audionet_result[1], keynet_result[1]], metrics, plots, data.table_digest)
     get_run_logger().info("%s %s: value_rmse %.4f, key_f1 %.3f, MLflow run %s", character, region, metrics["value_rmse"], metrics["key_f1"], run_id)
     return RegionResult(character, region, metrics, run_id, plots, paths.bundle)
