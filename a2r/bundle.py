@@ -46,6 +46,8 @@ class Prediction:
 
 @dataclass
 class RegionModel:
+    """A trained character x region: its three nets and what using them needs (normalisation, thresholds)."""
+
     character: str
     region: str
     fps: float

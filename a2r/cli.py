@@ -277,10 +277,9 @@ def evaluate(
             _fail(f"{paths.bundle}: no trained model; run `a2r train {character} --region {name}`")
         model = RegionModel.load(paths.bundle)
         try:
-            data = load_region(ProjectPaths.at(root), rig, name, model.features, settings.train.val_share, feature_cache(root))
+            data = load_region(ProjectPaths.at(root), rig, name, model.features, settings.train.val_share, feature_cache(root), model.mel_stats)
         except DataError as exc:
             _fail(str(exc))
-        data.mel_stats = model.mel_stats  # the model's own normalisation, not one refitted on today's tables
         trained = _json.loads(paths.metrics.read_text(encoding="utf-8")).get("train_seconds") if paths.metrics.is_file() else None
         metrics, results = run_evaluation(model, data, rig.regions[name], settings.reduce_tolerance, trained)
         write_metrics(paths.metrics, metrics)

@@ -98,8 +98,14 @@ def _read_phones(path: Path, offset_s: float) -> list[tuple[float, float, str]]:
     return [(float(p["start"]) - offset_s, float(p["end"]) - offset_s, str(p["phone"])) for p in document["phones"]]
 
 
-def load_region(paths: ProjectPaths, character: Character, region: str, features: FeatureConfig, val_share: float, cache: FeatureCache) -> RegionData:
-    """Read a character's tables and the region's shots; compute (or reuse) their features."""
+def load_region(
+    paths: ProjectPaths, character: Character, region: str, features: FeatureConfig, val_share: float, cache: FeatureCache, mel_stats: MelStats | None = None
+) -> RegionData:
+    """Read a character's tables and the region's shots; compute (or reuse) their features.
+
+    Mels are normalised with ``mel_stats`` when given (a trained model's own), else with
+    statistics measured on this split's training shots.
+    """
     name = character.character
     frames_path, shots_path = paths.frames_table(name), paths.shots_table(name)
     if not frames_path.is_file() or not shots_path.is_file():
@@ -146,7 +152,7 @@ def load_region(paths: ProjectPaths, character: Character, region: str, features
     if not data["train"] or not data["val"]:
         raise DataError(f"{name}: {len(data['train'])} training and {len(data['val'])} validation shots; need at least one of each")
 
-    stats = MelStats.fit([s.windows for s in data["train"]])
+    stats = mel_stats or MelStats.fit([s.windows for s in data["train"]])
     for shot in data["train"] + data["val"] + data["test"]:
         shot.windows = stats.apply(shot.windows)
     report = json.loads(paths.report(name).read_text(encoding="utf-8"))

@@ -106,7 +106,7 @@ def test_a_loaded_bundle_animates_like_the_trained_model(trained, trainable_proj
     model = RegionModel.load(RunPaths(root, "mira", "mouth").bundle)
     rig = load_registry(root / "registry")["mira"]
     settings = Settings.from_params(root)
-    data = load_region(ProjectPaths.at(root), rig, "mouth", model.features, settings.train.val_share, feature_cache(root))
+    data = load_region(ProjectPaths.at(root), rig, "mouth", model.features, settings.train.val_share, feature_cache(root), model.mel_stats)
     metrics, _ = evaluate(model, data, rig.regions["mouth"], settings.reduce_tolerance, state.result().metrics["train_seconds"])
     for key in ("value_rmse", "curve_rmse", "key_f1", "baseline_ridge_rmse"):
         assert metrics[key] == pytest.approx(state.result().metrics[key], rel=1e-6), key
