@@ -255,39 +255,19 @@ def evaluate(
     root: Annotated[Path, typer.Option(help="Project folder.")] = Path("."),
 ) -> None:
     """Evaluate the trained bundles in models/ on the held-out shots again; log the figures to their MLflow run."""
-    import json as _json
-
-    from a2r.bundle import RegionModel
-    from a2r.dataset import DataError, load_region
+    from a2r.dataset import DataError
     from a2r.env import use_embedded_defaults
-    from a2r.evaluation import evaluate as run_evaluation
-    from a2r.evaluation import write_metrics
-    from a2r.experiment import RunPaths, Settings, feature_cache, write_plots
-    from a2r.ingest import ProjectPaths
-    from a2r.tracking import log_metrics
+    from a2r.experiment import Settings, reevaluate
 
     root = root.resolve()
     use_embedded_defaults(root)
     rig, regions = _character(root, character, region)
-    settings = Settings.from_params(root)
     rows = []
     for name in regions:
-        paths = RunPaths(root, character, name)
-        if not (paths.bundle / "bundle.json").is_file():
-            _fail(f"{paths.bundle}: no trained model; run `a2r train {character} --region {name}`")
-        model = RegionModel.load(paths.bundle)
         try:
-            data = load_region(ProjectPaths.at(root), rig, name, model.features, settings.train.val_share, feature_cache(root), model.mel_stats)
-        except DataError as exc:
+            rows.append((name, reevaluate(root, rig, name, Settings.from_params(root))))
+        except (DataError, FileNotFoundError) as exc:
             _fail(str(exc))
-        trained = _json.loads(paths.metrics.read_text(encoding="utf-8")).get("train_seconds") if paths.metrics.is_file() else None
-        metrics, results = run_evaluation(model, data, rig.regions[name], settings.reduce_tolerance, trained)
-        write_metrics(paths.metrics, metrics)
-        write_plots(model, results, [], paths.plots)
-        run_file = paths.bundle / "run.json"
-        if run_file.is_file():
-            log_metrics(root, _json.loads(run_file.read_text(encoding="utf-8"))["run_id"], metrics)
-        rows.append((name, metrics))
     console.print(metrics_table(f"{character}: held-out shots", rows))
 
 

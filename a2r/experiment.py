@@ -13,6 +13,7 @@ run keeps its things, under the project root:
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,13 +24,16 @@ from pydantic import BaseModel, ConfigDict
 from a2r.audio import FeatureCache, FeatureConfig
 from a2r.bundle import RegionModel
 from a2r.config import load_params, section
-from a2r.dataset import RegionData
-from a2r.evaluation import ShotResult
+from a2r.dataset import RegionData, load_region
+from a2r.evaluation import ShotResult, evaluate, write_metrics
+from a2r.ingest import ProjectPaths
 from a2r.keys import KeyConfig, calibrate_thresholds
 from a2r.nets.audionet import AudioNet, AudioNetConfig
 from a2r.nets.cvae import CVAE, CVAEConfig
 from a2r.nets.keynet import KeyNet, KeyNetConfig
 from a2r.plots import plot_key_timing, plot_losses, plot_shot_curves
+from a2r.rig import Character
+from a2r.tracking import log_metrics
 from a2r.training import Checkpoints, History, TrainConfig, fingerprint
 
 SECTIONS = ("features", "train", "cvae", "audionet", "keynet", "keying")
@@ -135,3 +139,24 @@ def write_plots(model: RegionModel, results: list[ShotResult], histories: list[H
         return [curves, timing]
     plot_losses({h.net: h.epochs for h in histories}, losses)
     return [curves, timing, losses]
+
+
+def reevaluate(root: Path, rig: Character, region: str, settings: Settings) -> dict:
+    """Score a region's saved bundle on today's held-out shots: metrics file, plots, and its MLflow run.
+
+    FileNotFoundError when the region has no bundle; the training time is kept from the last
+    metrics file.
+    """
+    paths = RunPaths(root, rig.character, region)
+    if not (paths.bundle / "bundle.json").is_file():
+        raise FileNotFoundError(f"{paths.bundle}: no trained model; run `a2r train {rig.character} --region {region}`")
+    model = RegionModel.load(paths.bundle)
+    data = load_region(ProjectPaths.at(root), rig, region, model.features, settings.train.val_share, feature_cache(root), model.mel_stats)
+    trained = json.loads(paths.metrics.read_text(encoding="utf-8")).get("train_seconds") if paths.metrics.is_file() else None
+    metrics, results = evaluate(model, data, rig.regions[region], settings.reduce_tolerance, trained)
+    write_metrics(paths.metrics, metrics)
+    write_plots(model, results, [], paths.plots)
+    run_file = paths.bundle / "run.json"
+    if run_file.is_file():
+        log_metrics(root, json.loads(run_file.read_text(encoding="utf-8"))["run_id"], metrics)
+    return metrics
