@@ -229,6 +229,8 @@ def train(
     from a2r.env import use_embedded_defaults
     from a2r.experiment import Settings
 
+    from a2r.ingest import ProjectPaths
+
     root = root.resolve()
     use_embedded_defaults(root)
     _, regions = _character(root, character, region)
@@ -236,6 +238,8 @@ def train(
         Settings.from_params(root)
     except ConfigError as exc:
         _fail(str(exc).splitlines()[0])
+    if not ProjectPaths.at(root).frames_table(character).is_file():
+        _fail(f"{ProjectPaths.at(root).frames_table(character)}: no table for {character!r}; run `a2r ingest` first")
 
     from flows.train import run_training
 

@@ -141,3 +141,42 @@ def test_a2r_evaluate_names_what_is_missing(trained, tmp_path):
     assert result.exit_code == 2 and "no trained model" in result.output and "a2r train mira --region tongue" in result.output
     result = CliRunner().invoke(app, ["evaluate", "mira", "--region", "ears", "--root", str(root)])
     assert result.exit_code == 2 and "has no region 'ears'" in result.output
+
+
+def test_a2r_train_refuses_clearly_before_any_work(tmp_path):
+    """No tables, an unknown region, a bad params.yaml: exit 2 and one line saying what to do."""
+    import shutil
+
+    from typer.testing import CliRunner
+
+    from a2r.cli import app
+    from tests.deliveries import REPO
+
+    shutil.copytree(REPO / "registry", tmp_path / "registry")
+    runner = CliRunner()
+    result = runner.invoke(app, ["train", "mira", "--root", str(tmp_path)])
+    assert result.exit_code == 2 and "no table for 'mira'; run `a2r ingest` first" in result.output
+    result = runner.invoke(app, ["train", "mira", "--region", "ears", "--root", str(tmp_path)])
+    assert result.exit_code == 2 and "mira has no region 'ears'; regions: mouth, tongue, upper" in result.output
+    result = runner.invoke(app, ["train", "nobody", "--root", str(tmp_path)])
+    assert result.exit_code == 2 and "unknown character 'nobody'" in result.output
+    (tmp_path / "params.yaml").write_text("cvae:\n  latnet: 4\n")
+    result = runner.invoke(app, ["train", "mira", "--root", str(tmp_path)])
+    assert result.exit_code == 2 and "params.yaml: cvae.latnet" in result.output
+
+
+def test_tables_without_a_held_out_shot_are_refused_by_name(trainable_project, tmp_path):
+    import pandas as pd
+
+    from a2r.dataset import DataError, load_region
+    from a2r.experiment import Settings, feature_cache
+    from a2r.ingest import ProjectPaths
+    from a2r.rig import load_registry
+
+    root = copy_project(trainable_project, tmp_path / "show")
+    paths = ProjectPaths.at(root)
+    shots = pd.read_parquet(paths.shots_table("mira"))
+    shots.assign(holdout=False).to_parquet(paths.shots_table("mira"), index=False)
+    settings = Settings.from_params(root)
+    with pytest.raises(DataError, match="no shot is marked `holdout: true`"):
+        load_region(paths, load_registry(root / "registry")["mira"], "mouth", settings.features, settings.train.val_share, feature_cache(root))
