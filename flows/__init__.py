@@ -1,1 +1,1 @@
-"""Prefect flows that wire a2r calls into tasks, retries, concurrency and events; empty for now."""
+"""Prefect flows: thin wiring of a2r calls into tasks, retries, concurrency and events (ingest, train)."""
