@@ -84,12 +84,9 @@ def validation_shots(names: list[str], share: float) -> set[str]:
     return set(ranked[:count])
 
 
-def _pivot(rows: pd.DataFrame, column: str, controllers: list[str], n_frames: int) -> np.ndarray:
-    """(T, K) of one column of a shot's long rows (rows sorted by controller then frame)."""
-    out = np.full((n_frames, len(controllers)), np.nan)
-    for k, (_, group) in enumerate(rows.groupby("controller", sort=False)):
-        out[:, k] = group[column].to_numpy(dtype=float)
-    return out
+def _pivot(rows: pd.DataFrame, column: str, n_controllers: int, n_frames: int) -> np.ndarray:
+    """(T, K) of one column of a shot's long rows, sorted by controller then frame: one block per controller."""
+    return rows[column].to_numpy().reshape(n_controllers, n_frames).T
 
 
 def _read_phones(path: Path, offset_s: float) -> list[tuple[float, float, str]]:
@@ -133,7 +130,7 @@ def load_region(
         spectrogram = cache.spectrogram(paths.shots / name / shot.audio_path, shot.audio_sha256, character.fps, features)
         hop, rate = features.hop(character.fps), features.rate(character.fps)
         windows = shot_windows(spectrogram, hop, rate, character.fps, n, float(shot.audio_offset_s), features)
-        values = (_pivot(rows, "value", controllers, n) - ranges[:, 0]) / span
+        values = (_pivot(rows, "value", len(controllers), n) - ranges[:, 0]) / span
         phones = _read_phones(paths.shots / name / shot.phones_path, float(shot.audio_offset_s)) if isinstance(shot.phones_path, str) else []
         item = ShotData(
             name=shot.shot,
@@ -141,9 +138,9 @@ def load_region(
             emotion=np.array([getattr(shot, e) for e in emotions], dtype=np.float32),
             windows=windows,
             values=values.astype(np.float32),
-            is_key=_pivot(rows, "is_key", controllers, n).astype(bool),
-            in_slope=(_pivot(rows, "in_slope", controllers, n) / span).astype(np.float32),
-            out_slope=(_pivot(rows, "out_slope", controllers, n) / span).astype(np.float32),
+            is_key=_pivot(rows, "is_key", len(controllers), n).astype(bool),
+            in_slope=(_pivot(rows, "in_slope", len(controllers), n) / span).astype(np.float32),
+            out_slope=(_pivot(rows, "out_slope", len(controllers), n) / span).astype(np.float32),
             phones=phones,
             offset_s=float(shot.audio_offset_s),
         )

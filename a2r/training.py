@@ -267,8 +267,13 @@ def slope_targets(shot: ShotData) -> np.ndarray:
     return np.stack([np.where(shot.is_key, shot.in_slope, derivative), np.where(shot.is_key, shot.out_slope, derivative)], axis=-1)
 
 
-def collate(shots: list[ShotData], picked: list[Chunk], mpf: int, window: int, silence: np.ndarray, latents: list[np.ndarray] | None = None) -> dict[str, torch.Tensor]:
-    """Pad chunks to the longest: windows with silence, targets with zeros under a (B, T) mask."""
+def collate(
+    shots: list[ShotData], picked: list[Chunk], mpf: int, window: int, silence: np.ndarray, slopes: list[np.ndarray], latents: list[np.ndarray] | None = None
+) -> dict[str, torch.Tensor]:
+    """Pad chunks to the longest: windows with silence, targets with zeros under a (B, T) mask.
+
+    ``slopes`` and ``latents`` are per shot, as ``slope_targets`` and ``latents`` give them.
+    """
     longest = max(c.stop - c.start for c in picked)
     n_ctl = shots[0].values.shape[1]
     columns = (longest - 1) * mpf + window
@@ -276,7 +281,7 @@ def collate(shots: list[ShotData], picked: list[Chunk], mpf: int, window: int, s
     mask = np.zeros((len(picked), longest), dtype=bool)
     values = np.zeros((len(picked), longest, n_ctl), dtype=np.float32)
     is_key = np.zeros((len(picked), longest, n_ctl), dtype=bool)
-    slopes = np.zeros((len(picked), longest, n_ctl, 2), dtype=np.float32)
+    slope_batch = np.zeros((len(picked), longest, n_ctl, 2), dtype=np.float32)
     z = np.zeros((len(picked), longest, latents[0].shape[1] if latents else 0), dtype=np.float32)
     emotion = np.stack([shots[c.shot].emotion for c in picked])
     for row, c in enumerate(picked):
@@ -285,10 +290,10 @@ def collate(shots: list[ShotData], picked: list[Chunk], mpf: int, window: int, s
         mask[row, :n] = True
         values[row, :n] = shot.values[c.start : c.stop]
         is_key[row, :n] = shot.is_key[c.start : c.stop]
-        slopes[row, :n] = slope_targets(shot)[c.start : c.stop]
+        slope_batch[row, :n] = slopes[c.shot][c.start : c.stop]
         if latents:
             z[row, :n] = latents[c.shot][c.start : c.stop]
-    arrays = {"windows": windows, "mask": mask, "values": values, "is_key": is_key, "slopes": slopes, "z": z, "emotion": emotion}
+    arrays = {"windows": windows, "mask": mask, "values": values, "is_key": is_key, "slopes": slope_batch, "z": z, "emotion": emotion}
     out = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in arrays.items()}
     out["lengths"] = torch.from_numpy(mask.sum(1))
     return out
@@ -302,12 +307,13 @@ def silence_column(data: RegionData) -> np.ndarray:
 def chunk_batches(data: RegionData, shots: list[ShotData], config: TrainConfig, latents: list[np.ndarray] | None = None) -> Callable[[np.random.Generator], Iterator[dict[str, torch.Tensor]]]:
     """Shuffled batches of shot chunks, for AudioNet and KeyNet."""
     mpf, window, silence = data.features.mels_per_frame, data.features.window, silence_column(data)
+    slopes = [slope_targets(s) for s in shots]  # once, not per chunk and epoch
 
     def batches(rng: np.random.Generator) -> Iterator[dict[str, torch.Tensor]]:
         cut = chunks(shots, config.chunk_frames, rng)
         order = rng.permutation(len(cut))
         for start in range(0, len(order), config.chunks_per_batch):
-            yield collate(shots, [cut[i] for i in order[start : start + config.chunks_per_batch]], mpf, window, silence, latents)
+            yield collate(shots, [cut[i] for i in order[start : start + config.chunks_per_batch]], mpf, window, silence, slopes, latents)
 
     return batches
 

@@ -90,7 +90,7 @@ def test_collate_pads_and_masks_and_keeps_each_chunks_windows():
     data = toy_region(n_frames=20)
     cut = chunks(data.train[:2], 12, None)
     silence = np.full(FEATURES.n_mels, -3.0, dtype=np.float32)
-    batch = collate(data.train, cut, FEATURES.mels_per_frame, FEATURES.window, silence)
+    batch = collate(data.train, cut, FEATURES.mels_per_frame, FEATURES.window, silence, [slope_targets(s) for s in data.train])
     longest = max(c.stop - c.start for c in cut)
     assert batch["windows"].shape == (len(cut), FEATURES.n_mels, columns(longest))
     short = int(np.argmin([c.stop - c.start for c in cut]))
