@@ -29,10 +29,10 @@ import numpy as np
 from a2r.atomic import write_text_atomic
 from a2r.bundle import Prediction, RegionModel
 from a2r.dataset import RegionData, ShotData
+from a2r.demo.phonetics import BILABIALS, parse_phone
 from a2r.keyreduce import ReduceConfig, reduce_values
 from a2r.rig import Region
 
-BILABIALS = frozenset({"P", "B", "M", "EM"})
 RIDGE_LAMBDAS = (0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0)
 
 
@@ -109,13 +109,21 @@ def ridge_baseline(data: RegionData) -> list[np.ndarray]:
     return [design([s])[0] @ best for s in data.test]
 
 
+def _is_bilabial(label: str) -> bool:
+    """P, B or M (ARPAbet, stress digits and extended labels such as EM allowed); other labels are not."""
+    try:
+        return parse_phone(label)[0] in BILABIALS
+    except ValueError:
+        return False
+
+
 def closed_share(results: list[ShotResult], index: int, closed_above: float, fps: float) -> float | None:
     """Share of P/B/M phones during which the delivered closure curve is closed (None: no phones)."""
     closed = total = 0
     for result in results:
         curve = result.delivered[:, index]
         for start, end, phone in result.shot.phones:
-            if phone.strip().upper().rstrip("012") not in BILABIALS:
+            if not _is_bilabial(phone):
                 continue
             first, last = int(np.ceil(start * fps - 1e-9)), int(np.floor(end * fps + 1e-9))
             frames = np.arange(first, last + 1) if first <= last else np.array([int(round(0.5 * (start + end) * fps))])
