@@ -6,11 +6,12 @@ Each component declares its section as a pydantic model with defaults, so a miss
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import TypeVar
 
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 Section = TypeVar("Section", bound=BaseModel)
 
@@ -28,7 +29,13 @@ class IngestConfig(BaseModel):
     silence_dbfs: float = -50.0  # a shot whose audio peaks below this is rejected as silent
     audio_slack_frames: float = 1.0  # audio may stop this many frames before the animation ends
     workers: int = 4  # concurrent extraction tasks
+    shots_per_task: int = Field(16, ge=1)  # most shots one extraction task takes on
+    processes: int | None = Field(None, ge=0)  # worker processes extraction runs in: None one per core, 0 in the flow's own
     lock_timeout_s: float = 600.0  # how long an ingest waits for another one on the same character
+
+    def worker_processes(self) -> int:
+        """How many extraction processes to run (``processes`` None: one per core this process may use)."""
+        return len(os.sched_getaffinity(0)) if self.processes is None else self.processes
 
 
 def load_params(path: str | Path) -> dict:

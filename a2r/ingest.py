@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator, Mapping
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +25,8 @@ import pandas as pd
 from filelock import FileLock, Timeout
 
 from a2r.atomic import write_text_atomic
-from a2r.extract import ShotOutcome, face_controllers
+from a2r.config import IngestConfig
+from a2r.extract import ShotOutcome, extract_shot, face_controllers
 from a2r.problems import Problem
 from a2r.rig import Character
 from a2r.shots import Delivery, discover, report_name
@@ -153,6 +155,13 @@ def store_outcome(paths: ProjectPaths, character: str, outcome: ShotOutcome) -> 
         part.with_suffix(".json").unlink(missing_ok=True)
 
 
+def extract_and_store(paths: ProjectPaths, delivery: Delivery, character: Character, config: IngestConfig) -> ShotOutcome:
+    """Extract one shot and keep its outcome; each shot writes files of its own, so any process may."""
+    outcome = extract_shot(delivery, character, config)
+    store_outcome(paths, character.character, outcome)
+    return outcome
+
+
 def forget_shot(paths: ProjectPaths, character: str, shot_id: str) -> None:
     """A delivery that was removed leaves the tables and the quarantine."""
     part = paths.part(character, shot_id)
@@ -234,14 +243,17 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
     parts = [fresh[r["shot"]] if r["shot"] in fresh else pd.read_parquet(paths.part(name, r["shot"])) for r in records]
     frames = pd.concat(parts, ignore_index=True) if parts else _empty_frames()
     summary.dropped = unkeyed_controllers(frames) if len(frames) else {c: "no accepted shot" for c in face_controllers(character)}
-    frames = frames[~frames["controller"].isin(list(summary.dropped))].reset_index(drop=True)
+    if summary.dropped:
+        frames = frames[~frames["controller"].isin(list(summary.dropped))].reset_index(drop=True)
     summary.frames = int(shots["n_frames"].sum())
     summary.controller_frames = len(frames)
-    summary.table_digest = table_digest(frames, shots)
 
     (paths.quarantine / name).mkdir(parents=True, exist_ok=True)  # a DVC output even when empty
-    write_parquet(frames, paths.frames_table(name))
-    write_parquet(shots, paths.shots_table(name))
+    with ThreadPoolExecutor(max_workers=1) as pool:  # hashing and Parquet writing both release the GIL
+        digest = pool.submit(table_digest, frames, shots)
+        write_parquet(frames, paths.frames_table(name))
+        write_parquet(shots, paths.shots_table(name))
+        summary.table_digest = digest.result()
     report = {
         "character": name,
         "accepted": summary.accepted,

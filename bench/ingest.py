@@ -6,8 +6,9 @@ tangents, real WAV audio) of at least 200,000 controller-frames, then measures i
   with pandera, write the tables), sequentially in this process;
 - the same pure steps with shots extracted and stored by a pool of one process per core (the
   pool started and warmed first, excluded), then the tables rebuilt here: what the machine's
-  cores give together, not a figure of the flow, which runs extractions on threads;
-- the real Prefect flow end to end on the same delivery (ephemeral server start excluded).
+  cores give together without Prefect;
+- the real Prefect flow end to end on the same delivery, twice (ephemeral server start excluded;
+  the first run also starts the extraction processes).
 
 Run: ``python bench/ingest.py [--shots 16] [--frames 500] [--workdir DIR]``.
 """
@@ -15,15 +16,14 @@ Run: ``python bench/ingest.py [--shots 16] [--frames 500] [--workdir DIR]``.
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import multiprocessing
-import os
 import shutil
 import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
+from itertools import repeat
 from pathlib import Path
 
 import numpy as np
@@ -34,11 +34,11 @@ from a2r.audio_io import load_audio
 from a2r.config import IngestConfig
 from a2r.curves import Clip, Curve, Key, Tangent
 from a2r.env import use_embedded_defaults
-from a2r.extract import ShotOutcome, controller_frames, extract_shot, face_controllers, frame_range
+from a2r.extract import controller_frames, extract_shot, face_controllers, frame_range
 from a2r.formats import read_curves, write_curves
-from a2r.ingest import IngestSummary, ProjectPaths, plan_ingest, rebuild_tables, store_outcome
-from a2r.rig import Character, load_character
-from a2r.shots import Delivery, load_shot_spec
+from a2r.ingest import IngestSummary, ProjectPaths, extract_and_store, plan_ingest, rebuild_tables, store_outcome
+from a2r.rig import load_character
+from a2r.shots import load_shot_spec
 from a2r.tables import ControllerFrames, validation_problems, write_parquet
 
 HERE = Path(__file__).resolve().parent
@@ -110,48 +110,48 @@ def phases(root: Path) -> dict:
     }
 
 
-@functools.cache
-def _character(root: Path) -> Character:
-    """The rig, loaded once per worker process."""
-    return load_character(root / "registry" / "mira.yaml")
-
-
-def _extract_and_store(root: Path, delivery: Delivery) -> ShotOutcome:
-    """One shot of the process-pool figure, in a worker: extract, store, hand the outcome back."""
-    outcome = extract_shot(delivery, _character(root), IngestConfig())
-    store_outcome(ProjectPaths.at(root), "mira", outcome)
-    return outcome
-
-
 def processes(root: Path) -> dict:
     """The pure steps with extraction and storing spread over one process per core."""
     paths = ProjectPaths.at(root)
     shutil.rmtree(paths.tables, ignore_errors=True)
     character = load_character(paths.registry / "mira.yaml")
     deliveries = plan_ingest(paths, "mira").extract
-    workers = os.cpu_count() or 1
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"), initializer=_character, initargs=(paths.root,)) as pool:
-        list(pool.map(_extract_and_store, [paths.root] * workers, deliveries[:workers]))  # start and warm every worker
+    config = IngestConfig()
+    workers = config.worker_processes()
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
+        list(pool.map(extract_and_store, repeat(paths), deliveries[:workers], repeat(character), repeat(config)))  # start and warm every worker
         shutil.rmtree(paths.tables, ignore_errors=True)
         started = time.perf_counter()
-        outcomes = list(pool.map(_extract_and_store, [paths.root] * len(deliveries), deliveries))
+        outcomes = list(pool.map(extract_and_store, repeat(paths), deliveries, repeat(character), repeat(config)))
         summary = rebuild_tables(paths, character, IngestSummary("mira"), {o.delivery.shot_id: o.frames for o in outcomes})
         seconds = time.perf_counter() - started
     return {"workers": workers, "controller_frames": summary.controller_frames, "seconds": seconds, "controller_frames_per_second": summary.controller_frames / seconds}
 
 
-def flow_run(root: Path) -> dict:
-    """The real Prefect flow, after its ephemeral server is up (that start-up is once per process)."""
+def flow_run(root: Path, runs: int = 4) -> dict:
+    """The real Prefect flow, run several times: the first also starts what a process starts once
+    (Prefect's first flow run, the extraction processes); the median of the others is the figure
+    (Prefect's SQLite server now and then retries a locked write for about 2 s). The ephemeral
+    server's start is excluded."""
     from prefect.testing.utilities import prefect_test_harness
 
     from flows.ingest import run_ingest
 
-    shutil.rmtree(root / "data" / "tables", ignore_errors=True)
+    seconds = []
     with prefect_test_harness(server_startup_timeout=120):
-        started = time.perf_counter()
-        [summary] = run_ingest(root, "mira", record_versions=False)
-        seconds = time.perf_counter() - started
-    return {"controller_frames": summary.controller_frames, "seconds": seconds, "controller_frames_per_second": summary.controller_frames / seconds}
+        for _ in range(runs):
+            shutil.rmtree(root / "data" / "tables", ignore_errors=True)
+            started = time.perf_counter()
+            [summary] = run_ingest(root, "mira", record_versions=False)
+            seconds.append(time.perf_counter() - started)
+    return {
+        "processes": IngestConfig().worker_processes(),
+        "controller_frames": summary.controller_frames,
+        "first_run_seconds": seconds[0],
+        "seconds_by_run": seconds[1:],
+        "seconds": float(np.median(seconds[1:])),
+        "controller_frames_per_second": summary.controller_frames / float(np.median(seconds[1:])),
+    }
 
 
 def main() -> int:

@@ -1,11 +1,18 @@
 """The ``ingest`` flow: wiring of ``a2r.ingest`` into Prefect tasks.
 
 Per character: lock -> plan -> extract and store changed shots (concurrent tasks) -> rebuild
-tables -> record with DVC -> emit ``a2r.shots.ingested``.
+tables -> record with DVC -> emit ``a2r.shots.ingested``. Extraction is CPU-bound Python, so
+each task hands its batch of shots to a worker process (threads alone would share one core).
 """
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+import threading
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from functools import partial
 from pathlib import Path
 
 import pandas as pd
@@ -16,18 +23,18 @@ from prefect.futures import as_completed
 from prefect.task_runners import ThreadPoolTaskRunner
 
 from a2r.config import IngestConfig, load_params, section
-from a2r.extract import ShotOutcome, extract_shot
+from a2r.extract import ShotOutcome
 from a2r.ingest import (
     IngestSummary,
     ProjectPaths,
     character_lock,
+    extract_and_store,
     forget_shot,
     plan_ingest,
     rebuild_tables,
-    store_outcome,
     summary_from_report,
 )
-from a2r.progress import track
+from a2r.progress import progress_bar
 from a2r.rig import Character, load_registry
 from a2r.shots import Delivery
 from a2r.versioning import record_ingest
@@ -35,12 +42,51 @@ from a2r.versioning import record_ingest
 EVENT = "a2r.shots.ingested"
 
 
-@task(name="extract-shot", task_run_name="extract {delivery.shot_id}", cache_policy=NO_CACHE)
-def extract(paths: ProjectPaths, delivery: Delivery, character: Character, config: IngestConfig) -> ShotOutcome:
-    """Extract one shot and store its outcome on the task's thread (shots write to files of their own)."""
-    outcome = extract_shot(delivery, character, config)
-    store_outcome(paths, character.character, outcome)
-    return outcome
+_pools: dict[int, ProcessPoolExecutor] = {}
+_pools_lock = threading.Lock()
+
+
+def extraction_pool(processes: int, broken: ProcessPoolExecutor | None = None) -> ProcessPoolExecutor:
+    """Worker processes for extraction, started once and kept for later flow runs of this process.
+
+    They fork from a server process that imported the pipeline and nothing else ("forkserver"):
+    the flow's process runs Prefect's threads, which a plain fork would copy mid-flight. Pass the
+    pool that broke (a worker was killed) to get a new one; tasks that saw it break share it.
+    """
+    with _pools_lock:
+        pool = _pools.get(processes)
+        if pool is None or pool is broken:
+            if pool is not None:
+                pool.shutdown(wait=False, cancel_futures=True)
+            context = multiprocessing.get_context("forkserver")
+            context.set_forkserver_preload(["a2r.ingest"])
+            pool = _pools[processes] = ProcessPoolExecutor(processes, mp_context=context)
+            for started in [pool.submit(os.getpid) for _ in range(processes)]:  # start them now, not mid-shot
+                started.result()
+        return pool
+
+
+def shot_batches(deliveries: list[Delivery], most: int, processes: int) -> list[list[Delivery]]:
+    """Deliveries in batches of at most ``most``, and at least one batch per process when there are enough.
+
+    A task run costs Prefect's server about as much CPU as extracting a shot, so tasks take a few
+    shots each; but every process should get work.
+    """
+    size = max(1, min(most, -(-len(deliveries) // processes)))
+    return [deliveries[i : i + size] for i in range(0, len(deliveries), size)]
+
+
+@task(name="extract-shots", task_run_name="extract from {batch[0].shot_id}", cache_policy=NO_CACHE)
+def extract(paths: ProjectPaths, batch: list[Delivery], character: Character, config: IngestConfig, processes: int) -> list[ShotOutcome]:
+    """Extract a few shots and store their outcomes, in one worker process when ``processes`` > 0."""
+    work = partial(extract_and_store, paths, character=character, config=config)
+    if not processes:
+        return list(map(work, batch))
+    pool = extraction_pool(processes)
+    try:
+        return list(pool.map(work, batch, chunksize=len(batch)))  # one message each way per batch
+    except BrokenProcessPool:  # a worker died (killed, out of memory): once more, on new processes
+        return list(extraction_pool(processes, broken=pool).map(work, batch, chunksize=len(batch)))
 
 
 @task(name="rebuild-tables", cache_policy=NO_CACHE)
@@ -60,15 +106,21 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
     with character_lock(paths, name, config.lock_timeout_s):
         plan = plan_ingest(paths, name)
         summary = IngestSummary(name, skipped=[d.shot_id for d in plan.unchanged + plan.unchanged_quarantined], removed=plan.removed)
-        futures = [extract.submit(paths, d, character, config) for d in plan.extract]
+        # One shot is quicker done here than shipped to a worker process and back.
+        processes = config.worker_processes() if len(plan.extract) > 1 else 0
+        batches = shot_batches(plan.extract, config.shots_per_task, max(processes, 1))
+        futures = [extract.submit(paths, batch, character, config, processes) for batch in batches]
         fresh = {}  # rows of the shots accepted now, handed to the rebuild rather than read back
-        for future in track(as_completed(futures), len(futures), f"extract {name}"):
-            outcome = future.result()
-            summary.add(outcome)
-            if outcome.accepted:
-                fresh[outcome.delivery.shot_id] = outcome.frames
-            else:
-                logger.warning("quarantined %s: %s", outcome.delivery.shot_id, "; ".join(map(str, outcome.problems)))
+        with progress_bar(len(plan.extract), f"extract {name}") as advance:
+            for future in as_completed(futures):
+                outcomes = future.result()
+                for outcome in outcomes:
+                    summary.add(outcome)
+                    if outcome.accepted:
+                        fresh[outcome.delivery.shot_id] = outcome.frames
+                    else:
+                        logger.warning("quarantined %s: %s", outcome.delivery.shot_id, "; ".join(map(str, outcome.problems)))
+                advance(steps=len(outcomes))
         for shot_id in plan.removed:
             forget_shot(paths, name, shot_id)
         summary.extracted.sort()

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import shutil
+import signal
 import sys
 from contextlib import chdir
 from datetime import datetime, timezone
@@ -11,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import yaml
 
 from a2r.formats import read_curves
 from a2r.ingest import ProjectPaths
@@ -123,3 +126,55 @@ def test_ingest_emits_an_event_for_the_changed_character(project, prefect_harnes
     assert events, "no a2r.shots.ingested event reached the server"
     assert events[0].payload["character"] == "toy"
     assert events[0].payload["changed"] == ["sh010", "sh020", "sh030"]
+
+
+def set_ingest_params(root: Path, **values: object) -> None:
+    params = yaml.safe_load((root / "params.yaml").read_text())
+    params["ingest"].update(values)
+    (root / "params.yaml").write_text(yaml.safe_dump(params))
+
+
+def table_bytes(paths: ProjectPaths) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in (paths.frames_table("toy"), paths.shots_table("toy"), paths.report("toy"))}
+
+
+def test_worker_processes_write_the_same_tables_as_the_flows_own_process(project, prefect_harness):
+    import flows.ingest
+    from flows.ingest import ingest
+
+    paths = ProjectPaths.at(project)
+    set_ingest_params(project, processes=0)
+    ingest(root=str(project), record_versions=False)
+    here = table_bytes(paths)
+    shutil.rmtree(paths.tables)
+
+    set_ingest_params(project, processes=2, shots_per_task=1)
+    flows.ingest._pools.clear()  # forget pools earlier tests started (their workers exit with pytest)
+    [summary] = ingest(root=str(project), record_versions=False)
+    assert set(flows.ingest._pools) == {2}, "the flow did not start its two extraction processes"
+    assert summary.accepted == ["sh010", "sh020", "sh030"]
+    assert table_bytes(paths) == here
+
+
+def test_a_killed_worker_process_is_replaced_and_the_ingest_completes(project, prefect_harness):
+    from flows.ingest import extraction_pool, ingest
+
+    set_ingest_params(project, processes=2, shots_per_task=1)
+    pool = extraction_pool(2)
+    os.kill(pool.submit(os.getpid).result(), signal.SIGKILL)  # as the kernel's OOM killer would
+    [summary] = ingest(root=str(project), record_versions=False)
+    assert summary.accepted == ["sh010", "sh020", "sh030"] and summary.quarantined == {}
+    assert extraction_pool(2) is not pool
+
+
+def test_shot_batches_cap_their_size_and_give_every_process_work():
+    from flows.ingest import shot_batches
+
+    def sizes(n: int, most: int, processes: int) -> list[int]:
+        return [len(batch) for batch in shot_batches(list(range(n)), most, processes)]
+
+    assert sizes(10, 4, 2) == [4, 4, 2]
+    assert sizes(3, 16, 2) == [2, 1]
+    assert sizes(40, 16, 2) == [16, 16, 8]
+    assert sizes(1, 16, 4) == [1] and sizes(0, 16, 2) == []
+    assert sum(shot_batches(list(range(7)), 3, 2), []) == list(range(7))
