@@ -2,4 +2,5 @@
 
 from a2r.cli import app
 
-app(prog_name="a2r")
+if __name__ == "__main__":  # worker processes import the main module: they must not rerun the CLI
+    app(prog_name="a2r")
