@@ -45,6 +45,7 @@ audionet:
   gru: 64
   hidden: 128
   decoded_weight: 4.0     # decoded controller error through the frozen decoder, beside the latent error
+  closure_weight: 16.0    # extra weight of that error on frames where the animator's lips are shut
   dropout: 0.0            # on the GRU's input and output, in training
 
 keynet:

@@ -2,7 +2,7 @@
 
 On disk a bundle is ``bundle.json`` (format version, character, region, ordered controllers and
 their ranges, emotions, fps, feature settings and mel normalisation, net sizes, key thresholds,
-data digest) and ``weights.safetensors`` (the tensors of the three nets, prefixed ``cvae.``,
+lip contacts, data digest) and ``weights.safetensors`` (the tensors of the three nets, prefixed ``cvae.``,
 ``audionet.``, ``keynet.``). Loading builds the nets from the JSON and fills them from the
 safetensors file; nothing is unpickled.
 """
@@ -20,7 +20,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from a2r.atomic import atomic_path, write_text_atomic
 from a2r.audio import FeatureConfig, MelStats
-from a2r.keys import KeyConfig, fit_slopes, keyed_curve, place_keys, snap_to_turns
+from a2r.keys import Contact, KeyConfig, fit_slopes, keyed_curve, make_contacts, place_keys, snap_to_turns, with_keys_at
 from a2r.nets.audionet import AudioNet, AudioNetConfig
 from a2r.nets.cvae import CVAE, CVAEConfig
 from a2r.nets.keynet import KeyNet, KeyNetConfig
@@ -63,6 +63,7 @@ class RegionModel:
     cvae: CVAE
     audionet: AudioNet
     keynet: KeyNet
+    contact: Contact | None = None  # regions with a lip closure controller
 
     def latent(self, windows: np.ndarray) -> torch.Tensor:
         """(n_mels, cols) normalised windows of one shot -> (T, latent) AudioNet latents."""
@@ -78,11 +79,14 @@ class RegionModel:
     def predict(self, windows: np.ndarray, emotion: np.ndarray) -> Prediction:
         """Animate one shot: dense curves, key probabilities and slopes, and the chosen key frames."""
         dense = self.decode(self.latent(windows), emotion)
+        contacts = make_contacts(dense, self.contact) if self.contact is not None else None
         with torch.no_grad():
             out = self.keynet(torch.from_numpy(windows)[None])[0].numpy()  # (T, K, 3)
         probability = 1.0 / (1.0 + np.exp(-out[..., 0]))
         spacing = self.keys.min_spacing
         frames = [snap_to_turns(place_keys(probability[:, k], self.thresholds[k], spacing), dense[:, k], self.keys.snap_frames, spacing) for k in range(len(self.controllers))]
+        if contacts is not None:
+            frames[self.contact.controller] = with_keys_at(frames[self.contact.controller], contacts, spacing)
         slopes = [fit_slopes(dense[:, k], f, out[:, k, 1], out[:, k, 2], self.keys.slope_prior) for k, f in enumerate(frames)]
         return Prediction(dense, probability, out[..., 1], out[..., 2], frames, slopes)
 
@@ -101,6 +105,7 @@ class RegionModel:
             "keys": self.keys.model_dump(),
             "thresholds": [float(t) if np.isfinite(t) else None for t in self.thresholds],
             "table_digest": self.table_digest,
+            "contact": self.contact.model_dump() if self.contact is not None else None,
             "nets": {"cvae": self.cvae.config.model_dump(), "audionet": self.audionet.config.model_dump(), "keynet": self.keynet.config.model_dump()},
         }
 
@@ -134,5 +139,5 @@ class RegionModel:
         return cls(
             meta["character"], meta["region"], meta["fps"], meta["controllers"], np.array(meta["ranges"]), meta["emotions"], features,
             MelStats.from_json(meta["mel_stats"]), meta["smooth_sigma"], KeyConfig(**meta["keys"]), thresholds, meta["table_digest"],
-            cvae, audionet, keynet,
+            cvae, audionet, keynet, Contact(**meta["contact"]) if meta.get("contact") else None,
         )

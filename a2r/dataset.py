@@ -19,7 +19,7 @@ import pandas as pd
 from a2r.audio import FeatureCache, FeatureConfig, MelStats, shot_windows
 from a2r.ingest import ProjectPaths
 from a2r.progress import track
-from a2r.rig import Character
+from a2r.rig import Character, Region
 from a2r.tables import emotion_columns
 
 
@@ -72,6 +72,13 @@ class RegionData:
         """Range-normalised values (…, K) back to rig units."""
         low, high = self.ranges[:, 0], self.ranges[:, 1]
         return low + values * (high - low)
+
+
+def closure_of(data: RegionData, region: Region) -> tuple[int, float] | None:
+    """(controller index, closed_above) of the region's lip closure, when it has one and the data keeps it."""
+    if region.closure is None or region.closure.controller not in data.controllers:
+        return None
+    return data.controllers.index(region.closure.controller), region.closure.closed_above
 
 
 def validation_shots(names: list[str], share: float) -> set[str]:

@@ -28,7 +28,7 @@ import numpy as np
 
 from a2r.atomic import write_text_atomic
 from a2r.bundle import Prediction, RegionModel
-from a2r.dataset import RegionData, ShotData
+from a2r.dataset import RegionData, ShotData, closure_of
 from a2r.demo.phonetics import BILABIALS, parse_phone
 from a2r.keyreduce import ReduceConfig, reduce_values
 from a2r.rig import Region
@@ -186,8 +186,9 @@ def evaluate(model: RegionModel, data: RegionData, region: Region, reduce_tolera
         "n_test_shots": len(data.test),
         "train_seconds": None if train_seconds is None else float(train_seconds),
     }
-    if region.closure is not None and region.closure.controller in data.controllers:
-        metrics["bilabial_closure"] = closed_share(results, data.controllers.index(region.closure.controller), region.closure.closed_above, data.fps)
+    closure = closure_of(data, region)
+    if closure is not None:
+        metrics["bilabial_closure"] = closed_share(results, *closure, data.fps)
     return metrics, results
 
 

@@ -24,15 +24,15 @@ from pydantic import BaseModel, ConfigDict
 from a2r.audio import FeatureCache, FeatureConfig
 from a2r.bundle import RegionModel
 from a2r.config import load_params, section
-from a2r.dataset import RegionData, load_region
-from a2r.evaluation import ShotResult, evaluate, write_metrics
+from a2r.dataset import RegionData, closure_of, load_region
+from a2r.evaluation import ShotResult, evaluate, match_keys, write_metrics
 from a2r.ingest import ProjectPaths
-from a2r.keys import KeyConfig, calibrate_thresholds
+from a2r.keys import Contact, KeyConfig, calibrate_thresholds, contact_frames
 from a2r.nets.audionet import AudioNet, AudioNetConfig
 from a2r.nets.cvae import CVAE, CVAEConfig
 from a2r.nets.keynet import KeyNet, KeyNetConfig
 from a2r.plots import plot_key_timing, plot_losses, plot_shot_curves
-from a2r.rig import Character
+from a2r.rig import Character, Region
 from a2r.tracking import log_metrics
 from a2r.training import Checkpoints, History, TrainConfig, fingerprint
 
@@ -114,13 +114,34 @@ def key_thresholds(keynet: KeyNet, data: RegionData, keys: KeyConfig) -> np.ndar
     return calibrate_thresholds(probabilities, [s.is_key for s in data.val], keys.min_spacing)
 
 
-def assemble(data: RegionData, smooth_sigma: float, settings: Settings, cvae: CVAE, audionet: AudioNet, keynet: KeyNet) -> RegionModel:
+def calibrate_contact(model: RegionModel, data: RegionData, closure: tuple[int, float]) -> Contact:
+    """The level at which the model's closure curve finds the animator's contacts best on
+    validation shots (F1, within a frame), and the value the animator's contacts usually have."""
+    index, closed_above = closure
+    predicted = [model.decode(model.latent(s.windows), s.emotion)[:, index] for s in data.val]
+    animator = [contact_frames(s.values[:, index], closed_above) for s in data.val]
+    best_f1, best_level = -1.0, closed_above
+    for level in np.round(np.arange(closed_above, 0.2, -0.05), 2):  # strict to lenient: a tie keeps the stricter
+        found = [contact_frames(p, level) for p in predicted]
+        matched = sum(match_keys(f, a) for f, a in zip(found, animator))
+        f1 = 2 * matched / max(sum(map(len, found)) + sum(map(len, animator)), 1)
+        if f1 > best_f1:
+            best_f1, best_level = f1, float(level)
+    closed = np.concatenate([s.values[contact_frames(s.values[:, index], closed_above), index] for s in data.train])
+    return Contact(controller=index, level=best_level, value=float(np.median(closed)) if len(closed) else 1.0)
+
+
+def assemble(data: RegionData, region: Region, settings: Settings, cvae: CVAE, audionet: AudioNet, keynet: KeyNet) -> RegionModel:
     """The trained nets and everything needed to use them, as one model."""
     thresholds = key_thresholds(keynet, data, settings.keying)
-    return RegionModel(
+    model = RegionModel(
         data.character, data.region, data.fps, data.controllers, data.ranges, data.emotions, data.features, data.mel_stats,
-        smooth_sigma, settings.keying, thresholds, data.table_digest, cvae, audionet, keynet,
+        region.smooth_sigma, settings.keying, thresholds, data.table_digest, cvae, audionet, keynet,
     )
+    closure = closure_of(data, region)
+    if closure is not None:
+        model.contact = calibrate_contact(model, data, closure)
+    return model
 
 
 def write_plots(model: RegionModel, results: list[ShotResult], histories: list[History], folder: Path) -> list[Path]:

@@ -7,7 +7,7 @@ validation shots so the model keys as densely as the show's animators do; a key 
 to ``snap_frames`` onto a turning point of the dense curve, where animators put their keys. A key's value comes
 from the dense curve; its slopes start from KeyNet's and are fitted so each span follows the dense
 curve; the delivered curve is the Hermite curve through them, which is what Maya evaluates for
-fixed tangents.
+fixed tangents. A region with a lip closure controller also keys every contact (see ``Contact``).
 """
 
 from __future__ import annotations
@@ -26,6 +26,48 @@ class KeyConfig(BaseModel):
     min_spacing: int = Field(2, ge=1)  # frames between two keys of one controller, at least
     slope_prior: float = Field(0.1, gt=0)  # pull of KeyNet's slopes against the dense curve's shape
     snap_frames: int = Field(1, ge=0)  # a key moves this far at most onto a turning point of the dense curve
+
+
+class Contact(BaseModel):
+    """A region's lip contacts at delivery: where its closure curve rises above ``level``, the lips meet.
+
+    The model's closure curve stays lower where it is less sure; animators never half-close the
+    lips, so each contact is raised to ``value`` (the animator's usual closed value) and keyed.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    controller: int  # index of the closure controller in the region
+    level: float  # closure height that counts as a contact, calibrated on validation shots
+    value: float  # the closed value a contact is raised to
+
+
+def contact_frames(closure: np.ndarray, level: float) -> np.ndarray:
+    """The last frame of each run of frames at or above ``level``: where the lips meet, just before they part.
+
+    An animator's closure rises to its contact and releases at once; the model's, blurred by its
+    uncertainty about timing, peaks a frame or so early, so its last frame above the level is
+    the contact rather than its peak.
+    """
+    above = np.asarray(closure) >= level
+    return np.flatnonzero(above & ~np.append(above[1:], False))
+
+
+def make_contacts(dense: np.ndarray, contact: Contact) -> np.ndarray:
+    """The contact frames of a (T, K) dense prediction, raised in place to the closed value."""
+    frames = contact_frames(dense[:, contact.controller], contact.level)
+    dense[frames, contact.controller] = np.maximum(dense[frames, contact.controller], contact.value)
+    return frames
+
+
+def with_keys_at(frames: np.ndarray, required: np.ndarray, min_spacing: int) -> np.ndarray:
+    """Key frames with ``required`` ones added; other inner keys closer than ``min_spacing`` to them give way."""
+    required = np.asarray(required, dtype=np.int64)
+    if not len(required):
+        return frames
+    ends = (frames[0], frames[-1])
+    kept = [f for f in frames.tolist() if f in ends or np.abs(required - f).min() >= min_spacing]
+    return np.array(sorted(set(kept) | set(required.tolist())), dtype=np.int64)
 
 
 def peaks(probability: np.ndarray, min_spacing: int) -> tuple[np.ndarray, np.ndarray]:

@@ -382,8 +382,23 @@ def latents(cvae: CVAE, shots: list[ShotData]) -> list[np.ndarray]:
         return [cvae.encode(torch.from_numpy(s.values), torch.from_numpy(np.repeat(s.emotion[None], s.n_frames, 0)))[0].numpy() for s in shots]
 
 
-def train_audionet(data: RegionData, cvae: CVAE, config: AudioNetConfig, train: TrainConfig, checkpoints: Checkpoints | None = None) -> tuple[AudioNet, History]:
-    """Fit AudioNet to the frozen C-VAE's latents, plus the decoded controller error."""
+def closure_weights(values: torch.Tensor, mask: torch.Tensor, closure: tuple[int, float] | None, weight: float) -> torch.Tensor:
+    """(B, T) weights of each frame's decoded error: the (B, T) mask, times 1 + ``weight`` on frames
+    where the (B, T, K) ``values`` have the lips shut (``closure``: controller index, closed_above)."""
+    if closure is None:
+        return mask
+    index, closed_above = closure
+    return mask * (1.0 + weight * (values[..., index] >= closed_above).float())
+
+
+def train_audionet(
+    data: RegionData, cvae: CVAE, config: AudioNetConfig, train: TrainConfig, checkpoints: Checkpoints | None = None, closure: tuple[int, float] | None = None
+) -> tuple[AudioNet, History]:
+    """Fit AudioNet to the frozen C-VAE's latents, plus the decoded controller error.
+
+    ``closure`` (controller index, closed_above) weights up the frames where the animator's lips
+    are shut by ``config.closure_weight``: they are brief and few, and missing one shows.
+    """
     model = seeded(lambda: AudioNet(data.features, cvae.config.latent, config), train.seed)
     for p in cvae.parameters():
         p.requires_grad_(False)
@@ -394,7 +409,9 @@ def train_audionet(data: RegionData, cvae: CVAE, config: AudioNetConfig, train: 
         emotion = batch["emotion"][:, None, :].expand(-1, z.shape[1], -1)  # (B, T, E)
         decoded = cvae.decode(z, emotion)  # (B, T, K)
         latent_error = _masked_mean((z - batch["z"]).pow(2), batch["mask"])
-        return latent_error + config.decoded_weight * _masked_mean((decoded - batch["values"]).pow(2), batch["mask"])
+        weight = closure_weights(batch["values"], batch["mask"], closure, config.closure_weight)  # (B, T)
+        decoded_error = (decoded - batch["values"]).pow(2).mean(-1)  # (B, T)
+        return latent_error + config.decoded_weight * (decoded_error * weight).sum() / weight.sum().clamp(min=1)
 
     train_set = chunk_batches(data, data.train, train, latents(cvae, data.train))
     val_set = fixed_batches(chunk_batches(data, data.val, train, latents(cvae, data.val)))

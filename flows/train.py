@@ -16,7 +16,7 @@ from prefect.cache_policies import NO_CACHE
 from prefect.task_runners import ThreadPoolTaskRunner
 
 from a2r.atomic import write_text_atomic
-from a2r.dataset import RegionData, load_region
+from a2r.dataset import RegionData, closure_of, load_region
 from a2r.evaluation import evaluate, write_metrics
 from a2r.experiment import RunPaths, Settings, assemble, feature_cache, net_checkpoints, write_plots
 from a2r.ingest import ProjectPaths
@@ -60,9 +60,10 @@ def cvae_task(data: RegionData, settings: Settings, paths: RunPaths) -> tuple[CV
 
 @task(name="train-audionet", cache_policy=NO_CACHE)
 def audionet_task(data: RegionData, cvae: tuple[CVAE, History], settings: Settings, paths: RunPaths) -> tuple[AudioNet, History]:
+    closure = closure_of(data, load_registry(ProjectPaths.at(paths.root).registry)[data.character].regions[data.region])
     upstream = net_checkpoints(paths, "cvae", data, settings, settings.cvae).fingerprint
-    checkpoints = net_checkpoints(paths, "audionet", data, settings, settings.audionet, settings.cvae.model_dump(), upstream)
-    model, history = train_audionet(data, cvae[0], settings.audionet, settings.train, checkpoints)
+    checkpoints = net_checkpoints(paths, "audionet", data, settings, settings.audionet, settings.cvae.model_dump(), upstream, closure)
+    model, history = train_audionet(data, cvae[0], settings.audionet, settings.train, checkpoints, closure)
     _report(history)
     return model, history
 
@@ -77,7 +78,7 @@ def keynet_task(data: RegionData, settings: Settings, paths: RunPaths) -> tuple[
 @task(name="evaluate", cache_policy=NO_CACHE)
 def evaluate_task(data: RegionData, cvae: tuple[CVAE, History], audionet: tuple[AudioNet, History], keynet: tuple[KeyNet, History], settings: Settings, paths: RunPaths, train_seconds: float) -> tuple[dict, list[Path]]:
     rig = load_registry(ProjectPaths.at(paths.root).registry)[data.character]
-    model = assemble(data, rig.regions[data.region].smooth_sigma, settings, cvae[0], audionet[0], keynet[0])
+    model = assemble(data, rig.regions[data.region], settings, cvae[0], audionet[0], keynet[0])
     metrics, results = evaluate(model, data, rig.regions[data.region], settings.reduce_tolerance, train_seconds)
     write_metrics(paths.metrics, metrics)
     model.save(paths.bundle)

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from a2r.curves import Curve, Key, Tangent
-from a2r.keys import calibrate_thresholds, fit_slopes, keyed_curve, peaks, place_keys, snap_to_turns
+from a2r.keys import Contact, calibrate_thresholds, contact_frames, fit_slopes, keyed_curve, make_contacts, peaks, place_keys, snap_to_turns, with_keys_at
 
 
 def test_peaks_are_local_maxima_strongest_first_and_spaced():
@@ -82,3 +85,40 @@ def test_keys_snap_onto_the_nearest_turning_point_within_reach():
     assert snap_to_turns(np.array([0, 1, 9]), dense, 2, 2).tolist() == [0, 3, 9]
     assert snap_to_turns(np.array([0, 2, 4, 9]), dense, 1, 2).tolist() == [0, 2, 5, 9]  # 2 -> 3 would crowd 4; 4 -> 5, the hold
     assert snap_to_turns(np.array([0, 2, 9]), dense, 0, 2).tolist() == [0, 2, 9]  # reach 0: off
+
+
+def test_contacts_are_the_last_frame_of_each_run_above_the_level():
+    closure = np.array([0.0, 0.5, 0.9, 0.7, 0.1, 0.8, 0.2, 0.6, 0.65])
+    assert contact_frames(closure, 0.6).tolist() == [3, 5, 8]  # a run ending with the shot counts
+    assert contact_frames(closure, 0.95).tolist() == []
+
+
+def test_contacts_are_raised_to_the_closed_value_and_keyed():
+    dense = np.zeros((9, 2))
+    dense[:, 1] = [0.0, 0.5, 0.9, 0.7, 0.1, 0.8, 0.2, 0.6, 1.2]
+    before = dense.copy()
+    frames = make_contacts(dense, Contact(controller=1, level=0.6, value=1.0))
+    assert frames.tolist() == [3, 5, 8]
+    assert dense[[3, 5], 1].tolist() == [1.0, 1.0] and dense[8, 1] == 1.2  # never lowered
+    changed = np.flatnonzero((dense != before).any(axis=1))
+    assert changed.tolist() == [3, 5] and (dense[:, 0] == 0).all()
+    keys = with_keys_at(np.array([0, 2, 4, 7, 8]), frames, min_spacing=2)
+    assert keys.tolist() == [0, 3, 5, 8]  # 2, 4 and 7 sit closer than 2 frames to a contact and give way
+    assert with_keys_at(np.array([0, 4, 8]), np.array([], dtype=np.int64), 2).tolist() == [0, 4, 8]
+
+
+def test_contact_level_is_calibrated_against_the_animators_contacts():
+    from a2r.experiment import calibrate_contact
+
+    # Validation shots: the animator closes at frames 5 and 15; the model rises to 0.6 a frame
+    # early and there, and has a spurious bump of 0.35 at frame 10.
+    animator = np.zeros(20)
+    animator[[5, 15]] = 1.0
+    model_curve = np.zeros(20)
+    model_curve[[4, 5, 14, 15]] = 0.6
+    model_curve[10] = 0.35
+    shot = SimpleNamespace(windows=model_curve, emotion=None, values=animator[:, None])
+    model = SimpleNamespace(latent=lambda windows: windows, decode=lambda z, emotion: z[:, None])
+    data = SimpleNamespace(val=[shot], train=[SimpleNamespace(values=0.95 * animator[:, None])])
+    contact = calibrate_contact(model, data, (0, 0.8))
+    assert 0.35 < contact.level <= 0.6 and contact.value == pytest.approx(0.95) and contact.controller == 0

@@ -14,7 +14,7 @@ from a2r.nets.audionet import AudioNet, AudioNetConfig
 from a2r.nets.cvae import CVAE, CVAEConfig
 from a2r.nets.frontend import AudioFrontEnd
 from a2r.nets.keynet import KeyNet, KeyNetConfig
-from a2r.training import Checkpoints, TrainConfig, chunks, collate, slope_targets, train_cvae, train_keynet
+from a2r.training import Checkpoints, TrainConfig, chunks, closure_weights, collate, slope_targets, train_cvae, train_keynet
 
 FEATURES = FeatureConfig(n_mels=8, window_frames=6)
 
@@ -188,3 +188,11 @@ def test_audionet_dropout_only_in_training_and_from_the_given_generator():
     assert not torch.allclose(a, c)
     net.eval()
     torch.testing.assert_close(net(windows, generator=torch.Generator().manual_seed(1)), net(windows))
+
+
+def test_closure_weights_count_shut_lips_more_and_padding_not_at_all():
+    values = torch.tensor([[[0.1, 0.9], [0.2, 0.5], [0.3, 0.85], [0.0, 1.0]]])  # (1, T=4, K=2); controller 1 shuts the lips
+    mask = torch.tensor([[1.0, 1.0, 1.0, 0.0]])  # the last frame is padding
+    weights = closure_weights(values, mask, (1, 0.8), 16.0)
+    assert weights.tolist() == [[17.0, 1.0, 17.0, 0.0]]
+    assert torch.equal(closure_weights(values, mask, None, 16.0), mask)

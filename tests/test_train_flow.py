@@ -92,6 +92,8 @@ def test_metrics_file_and_bundle_agree_with_the_run(trained):
     assert json.loads((paths.bundle / "run.json").read_text())["run_id"] == result.run_id
     model = RegionModel.load(paths.bundle)
     assert model.controllers and model.controllers[0] == "jaw_ctl.open" and len(model.thresholds) == len(model.controllers)
+    assert model.contact is not None and model.controllers[model.contact.controller] == "lips_ctl.press"  # the registry's closure
+    assert 0.2 < model.contact.level <= 0.8
 
 
 def test_a_loaded_bundle_animates_like_the_trained_model(trained, trainable_project):
@@ -108,7 +110,7 @@ def test_a_loaded_bundle_animates_like_the_trained_model(trained, trainable_proj
     settings = Settings.from_params(root)
     data = load_region(ProjectPaths.at(root), rig, "mouth", model.features, settings.train.val_share, feature_cache(root), model.mel_stats)
     metrics, _ = evaluate(model, data, rig.regions["mouth"], settings.reduce_tolerance, state.result().metrics["train_seconds"])
-    for key in ("value_rmse", "curve_rmse", "key_f1", "baseline_ridge_rmse"):
+    for key in ("value_rmse", "curve_rmse", "key_f1", "baseline_ridge_rmse", "bilabial_closure"):
         assert metrics[key] == pytest.approx(state.result().metrics[key], rel=1e-6), key
     assert np.isfinite(metrics["value_rmse"])
 

@@ -24,6 +24,7 @@ class AudioNetConfig(BaseModel):
     gru: int = Field(64, gt=0)
     hidden: int = Field(128, gt=0)
     decoded_weight: float = Field(4.0, ge=0)  # weight of the decoded controller error (frozen decoder)
+    closure_weight: float = Field(16.0, ge=0)  # extra weight of that error where the animator's lips are shut
     dropout: float = Field(0.0, ge=0, lt=1)  # on the GRU's input and output, in training
 
 
