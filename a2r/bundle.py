@@ -32,7 +32,7 @@ FORMAT = "a2r.bundle/1"
 class Prediction:
     """A shot as the model animates it, range-normalised, per frame (T) and controller (K)."""
 
-    dense: np.ndarray  # (T, K) decoder output (smoothed where the region asks)
+    dense: np.ndarray  # (T, K) decoder output (smoothed where the region asks, lip contacts raised)
     key_probability: np.ndarray  # (T, K)
     in_slope: np.ndarray  # (T, K) KeyNet's slopes per frame
     out_slope: np.ndarray  # (T, K)

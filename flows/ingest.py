@@ -66,13 +66,13 @@ def extraction_pool(processes: int, broken: ProcessPoolExecutor | None = None) -
         return pool
 
 
-def shot_batches(deliveries: list[Delivery], most: int, processes: int) -> list[list[Delivery]]:
-    """Deliveries in batches of at most ``most``, and at least one batch per process when there are enough.
+def shot_batches(deliveries: list[Delivery], most: int, parallel: int) -> list[list[Delivery]]:
+    """Deliveries in batches of at most ``most``, and at least ``parallel`` batches when there are enough.
 
     A task run costs Prefect's server about as much CPU as extracting a shot, so tasks take a few
-    shots each; but every process should get work.
+    shots each; but every process (or thread) should get work.
     """
-    size = max(1, min(most, -(-len(deliveries) // processes)))
+    size = max(1, min(most, -(-len(deliveries) // parallel)))
     return [deliveries[i : i + size] for i in range(0, len(deliveries), size)]
 
 
@@ -108,7 +108,7 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
         summary = IngestSummary(name, skipped=[d.shot_id for d in plan.unchanged + plan.unchanged_quarantined], removed=plan.removed)
         # One shot is quicker done here than shipped to a worker process and back.
         processes = config.worker_processes() if len(plan.extract) > 1 else 0
-        batches = shot_batches(plan.extract, config.shots_per_task, max(processes, 1))
+        batches = shot_batches(plan.extract, config.shots_per_task, processes or config.workers)
         futures = [extract.submit(paths, batch, character, config, processes) for batch in batches]
         fresh = {}  # rows of the shots accepted now, handed to the rebuild rather than read back
         with progress_bar(len(plan.extract), f"extract {name}") as advance:
