@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
+from functools import cache
 
 import numpy as np
 
@@ -279,12 +280,15 @@ def resolve_tangents(curve: Curve) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
         spline[0], spline[-1] = secants[0], secants[-1]
         spline[1:-1] = (v[2:] - v[:-2]) / (t[2:] - t[:-2])
 
-    def near() -> np.ndarray:
+    @cache
+    def clamped() -> np.ndarray:
         close = np.abs(np.diff(v)) <= CLAMPED_TOLERANCE
-        flags = np.zeros(n, dtype=bool)
-        flags[1:] |= close
-        flags[:-1] |= close
-        return flags
+        near = np.zeros(n, dtype=bool)
+        near[1:] |= close
+        near[:-1] |= close
+        return np.where(near, 0.0, spline)
+
+    auto = cache(lambda: _auto_slopes(t, v))  # like clamped, the same on both sides: computed once
 
     def side(codes: np.ndarray, secant: np.ndarray, outside: bool, vectors: list[tuple[float, float] | None]) -> tuple[np.ndarray, np.ndarray]:
         # Each key takes its own type's slope; only the types present are computed.
@@ -294,9 +298,9 @@ def resolve_tangents(curve: Curve) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
             Tangent.STEP: lambda: 0.0,
             Tangent.STEPNEXT: lambda: 0.0,
             Tangent.SPLINE: lambda: spline,
-            Tangent.CLAMPED: lambda: np.where(near(), 0.0, spline),
+            Tangent.CLAMPED: clamped,
             Tangent.PLATEAU: lambda: np.where(_plateau_flat(t, v, outside), 0.0, spline),
-            Tangent.AUTO: lambda: _auto_slopes(t, v),
+            Tangent.AUTO: auto,
             Tangent.SLOW: lambda: 0.5 * spline,
             Tangent.FAST: lambda: 2.0 * spline,
         }
