@@ -7,8 +7,9 @@ tangents, real WAV audio) of at least 200,000 controller-frames, then measures i
 - the same pure steps with shots extracted and stored by a pool of one process per core (the
   pool started and warmed first, excluded), then the tables rebuilt here: what the machine's
   cores give together without Prefect;
-- the real Prefect flow end to end on the same delivery, twice (ephemeral server start excluded;
-  the first run also starts the extraction processes).
+- the real Prefect flow end to end on the same delivery, four times: the first run also starts
+  the extraction processes, the figure is the median of the other three (the ephemeral server's
+  start is excluded).
 
 Run: ``python bench/ingest.py [--shots 16] [--frames 500] [--workdir DIR]``.
 """
