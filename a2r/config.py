@@ -35,7 +35,9 @@ class IngestConfig(BaseModel):
 
     def worker_processes(self) -> int:
         """How many extraction processes to run (``processes`` None: one per core this process may use)."""
-        return len(os.sched_getaffinity(0)) if self.processes is None else self.processes
+        if self.processes is not None:
+            return self.processes
+        return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1  # macOS has no affinity
 
 
 def load_params(path: str | Path) -> dict:

@@ -58,8 +58,11 @@ def extraction_pool(processes: int, broken: ProcessPoolExecutor | None = None) -
         if pool is None or pool is broken:
             if pool is not None:
                 pool.shutdown(wait=False, cancel_futures=True)
-            context = multiprocessing.get_context("forkserver")
-            context.set_forkserver_preload(["a2r.ingest"])
+            if "forkserver" in multiprocessing.get_all_start_methods():
+                context = multiprocessing.get_context("forkserver")
+                context.set_forkserver_preload(["a2r.ingest"])
+            else:  # Windows: each worker starts afresh
+                context = multiprocessing.get_context("spawn")
             pool = _pools[processes] = ProcessPoolExecutor(processes, mp_context=context)
             for started in [pool.submit(os.getpid) for _ in range(processes)]:  # start them now, not mid-shot
                 started.result()
