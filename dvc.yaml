@@ -14,8 +14,10 @@ stages:
       - a2r/shots.py
       - a2r/tables.py
       - flows/ingest.py
-    params:
-      - ingest
+    params:  # what changes the tables; how many workers or tasks do the work does not
+      - ingest.sample_rate
+      - ingest.silence_dbfs
+      - ingest.audio_slack_frames
     outs:
       - data/tables
       - data/quarantine

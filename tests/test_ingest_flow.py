@@ -178,3 +178,13 @@ def test_shot_batches_cap_their_size_and_give_every_process_work():
     assert sizes(40, 16, 2) == [16, 16, 8]
     assert sizes(1, 16, 4) == [1] and sizes(0, 16, 2) == []
     assert sum(shot_batches(list(range(7)), 3, 2), []) == list(range(7))
+
+
+def test_how_many_workers_ingest_does_not_make_its_dvc_stage_stale(project, prefect_harness):
+    from flows.ingest import ingest
+
+    ingest(root=str(project))
+    set_ingest_params(project, processes=1, workers=2, shots_per_task=2)
+    assert dvc_status(project) == {}, "execution settings do not change the tables"
+    set_ingest_params(project, silence_dbfs=-40.0)
+    assert "ingest" in dvc_status(project), "a check's threshold changes what is accepted"
