@@ -11,7 +11,7 @@ from pathlib import Path
 
 
 def use_embedded_defaults(root: str | Path) -> None:
-    """Point Prefect, numba and DVC at ``<root>/.a2r`` and silence their telemetry."""
+    """Point Prefect, numba and DVC at ``<root>/.a2r``, silence their telemetry and Prefect's console chatter."""
     state = Path(root).resolve() / ".a2r"
     defaults = {
         "PREFECT_HOME": str(state / "prefect"),
@@ -19,6 +19,9 @@ def use_embedded_defaults(root: str | Path) -> None:
         "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
         # The default 20 s is too short for a 2-core laptop starting two ingests at once.
         "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "120",
+        # The terminal shows progress bars, warnings and the summary; runs' INFO lines still
+        # reach the Prefect UI (set this to INFO to see them here too).
+        "PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL": "WARNING",
         "MLFLOW_DISABLE_TELEMETRY": "true",
         "DVC_NO_ANALYTICS": "1",
         "NUMBA_CACHE_DIR": str(state / "numba-cache"),

@@ -47,7 +47,8 @@ def features(root: str, character: str, region: str, settings: Settings) -> Regi
 
 def _report(history: History) -> None:
     if history.resumed_from is not None:
-        get_run_logger().info("%s: resumed after epoch %d from its checkpoint", history.net, history.resumed_from)
+        # A warning, so the terminal shows it: an earlier run of this net was interrupted.
+        get_run_logger().warning("%s: resumed after epoch %d from its checkpoint", history.net, history.resumed_from)
     get_run_logger().info("%s: best validation loss %.5f at epoch %d of %d", history.net, history.best_val, history.best_epoch, len(history.epochs))
 
 

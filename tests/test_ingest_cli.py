@@ -38,6 +38,7 @@ def test_exit_codes_and_summary(tmp_path):
     some_bad = a2r(root, "--no-dvc")
     assert some_bad.returncode == 3, some_bad.stdout + some_bad.stderr
     assert "quarantined toy/sh020" in some_bad.stdout and "smug" in some_bad.stdout
+    assert "quarantined sh020" in some_bad.stderr and "Finished in state" not in some_bad.stderr  # warnings, no chatter
     assert pd.read_parquet(ProjectPaths.at(root).shots_table("toy"))["shot"].tolist() == ["sh010"]
 
     unknown = a2r(root, "--character", "nobody")
