@@ -10,7 +10,8 @@ from __future__ import annotations
 import multiprocessing
 import os
 import threading
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from functools import partial
 from pathlib import Path
@@ -19,7 +20,7 @@ import pandas as pd
 from prefect import flow, get_run_logger, task
 from prefect.cache_policies import NO_CACHE
 from prefect.events import emit_event
-from prefect.futures import as_completed
+from prefect.futures import as_completed as prefect_completed
 from prefect.task_runners import ThreadPoolTaskRunner
 
 from a2r.config import IngestConfig, load_params, section
@@ -73,23 +74,40 @@ def shot_batches(deliveries: list[Delivery], most: int, parallel: int) -> list[l
     """Deliveries in batches of at most ``most``, and at least ``parallel`` batches when there are enough.
 
     A task run costs Prefect's server about as much CPU as extracting a shot, so tasks take a few
-    shots each; but every process (or thread) should get work.
+    shots each.
     """
     size = max(1, min(most, -(-len(deliveries) // parallel)))
     return [deliveries[i : i + size] for i in range(0, len(deliveries), size)]
 
 
 @task(name="extract-shots", task_run_name="extract from {batch[0].shot_id}", cache_policy=NO_CACHE)
-def extract(paths: ProjectPaths, batch: list[Delivery], character: Character, config: IngestConfig, processes: int) -> list[ShotOutcome]:
-    """Extract a few shots and store their outcomes, in one worker process when ``processes`` > 0."""
+def extract(paths: ProjectPaths, batch: list[Delivery], character: Character, config: IngestConfig, processes: int, done: Callable[[], None]) -> list[ShotOutcome]:
+    """Extract a few shots and store their outcomes, on the worker processes when ``processes`` > 0.
+
+    ``done`` is called as each shot finishes (the progress bar). A worker that dies (killed, out
+    of memory) is replaced once and its unfinished shots run again.
+    """
     work = partial(extract_and_store, paths, character=character, config=config)
+    outcomes: dict[int, ShotOutcome] = {}
     if not processes:
-        return list(map(work, batch))
-    pool = extraction_pool(processes)
-    try:
-        return list(pool.map(work, batch, chunksize=len(batch)))  # one message each way per batch
-    except BrokenProcessPool:  # a worker died (killed, out of memory): once more, on new processes
-        return list(extraction_pool(processes, broken=pool).map(work, batch, chunksize=len(batch)))
+        for i, delivery in enumerate(batch):
+            outcomes[i] = work(delivery)
+            done()
+    else:
+        pool = extraction_pool(processes)
+        try:
+            _run_on(pool, work, batch, outcomes, done)
+        except BrokenProcessPool:  # once more, the shots not finished, on new processes
+            _run_on(extraction_pool(processes, broken=pool), work, batch, outcomes, done)
+    return [outcomes[i] for i in range(len(batch))]
+
+
+def _run_on(pool: ProcessPoolExecutor, work: Callable[[Delivery], ShotOutcome], batch: list[Delivery], outcomes: dict[int, ShotOutcome], done: Callable[[], None]) -> None:
+    """The shots of ``batch`` not yet in ``outcomes``, one by one, so the pool spreads them over its workers."""
+    futures = {pool.submit(work, d): i for i, d in enumerate(batch) if i not in outcomes}
+    for future in as_completed(futures):
+        outcomes[futures[future]] = future.result()
+        done()
 
 
 @task(name="rebuild-tables", cache_policy=NO_CACHE)
@@ -111,19 +129,18 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
         summary = IngestSummary(name, skipped=[d.shot_id for d in plan.unchanged + plan.unchanged_quarantined], removed=plan.removed)
         # One shot is quicker done here than shipped to a worker process and back.
         processes = config.worker_processes() if len(plan.extract) > 1 else 0
-        batches = shot_batches(plan.extract, config.shots_per_task, processes or config.workers)
-        futures = [extract.submit(paths, batch, character, config, processes) for batch in batches]
+        # The worker processes share out every batch's shots; threads in this process need a batch each.
+        batches = shot_batches(plan.extract, config.shots_per_task, 1 if processes else config.workers)
         fresh = {}  # rows of the shots accepted now, handed to the rebuild rather than read back
         with progress_bar(len(plan.extract), f"extract {name}") as advance:
-            for future in as_completed(futures):
-                outcomes = future.result()
-                for outcome in outcomes:
+            futures = [extract.submit(paths, batch, character, config, processes, advance) for batch in batches]
+            for future in prefect_completed(futures):
+                for outcome in future.result():
                     summary.add(outcome)
                     if outcome.accepted:
                         fresh[outcome.delivery.shot_id] = outcome.frames
                     else:
                         logger.warning("quarantined %s: %s", outcome.delivery.shot_id, "; ".join(map(str, outcome.problems)))
-                advance(steps=len(outcomes))
         for shot_id in plan.removed:
             forget_shot(paths, name, shot_id)
         summary.extracted.sort()
