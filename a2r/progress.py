@@ -25,8 +25,7 @@ _open_bars = 0
 def progress_bar(total: int, description: str) -> Iterator[Callable[..., None]]:
     """A bar of ``total`` steps; the block calls the yielded function once per finished step.
 
-    The function takes an optional ``note`` shown after the description (a loss, say), and how
-    many ``steps`` finished (one unless said).
+    The function takes an optional ``note`` shown after the description (a loss, say).
     """
     global _display, _open_bars
     with _lock:
@@ -38,8 +37,8 @@ def progress_bar(total: int, description: str) -> Iterator[Callable[..., None]]:
         display = _display
         task = display.add_task(description, total=total)
 
-    def advance(note: str | None = None, steps: int = 1) -> None:
-        display.update(task, advance=steps, description=f"{description} {note}" if note else description)
+    def advance(note: str | None = None) -> None:
+        display.update(task, advance=1, description=f"{description} {note}" if note else description)
 
     try:
         yield advance
