@@ -266,10 +266,11 @@ def evaluate(
     root = root.resolve()
     use_embedded_defaults(root)
     rig, regions = _character(root, character, region)
+    settings = Settings.from_params(root)
     rows = []
     for name in regions:
         try:
-            rows.append((name, reevaluate(root, rig, name, Settings.from_params(root))))
+            rows.append((name, reevaluate(root, rig, name, settings)))
         except (DataError, FileNotFoundError) as exc:
             _fail(str(exc))
     console.print(metrics_table(f"{character}: held-out shots", rows))

@@ -6,12 +6,13 @@ Each component declares its section as a pydantic model with defaults, so a miss
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import TypeVar
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from a2r.env import usable_cores
 
 Section = TypeVar("Section", bound=BaseModel)
 
@@ -35,9 +36,7 @@ class IngestConfig(BaseModel):
 
     def worker_processes(self) -> int:
         """How many extraction processes to run (``processes`` None: one per core this process may use)."""
-        if self.processes is not None:
-            return self.processes
-        return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1  # macOS has no affinity
+        return usable_cores() if self.processes is None else self.processes
 
 
 def load_params(path: str | Path) -> dict:

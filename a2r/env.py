@@ -29,3 +29,8 @@ def use_embedded_defaults(root: str | Path) -> None:
     for key, value in defaults.items():
         os.environ.setdefault(key, value)
     Path(os.environ["PREFECT_HOME"]).expanduser().mkdir(parents=True, exist_ok=True)  # Prefect makes only the leaf
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity; all of them where the OS has none, as on macOS)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1

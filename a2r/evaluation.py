@@ -64,16 +64,18 @@ def match_keys(predicted: np.ndarray, animator: np.ndarray, tolerance: int = 1) 
     return matched
 
 
+def match_counts(predicted: list[np.ndarray], animator: list[np.ndarray]) -> tuple[int, int, int]:
+    """(matched, predicted, animator) frame counts over shots, pairing frames within one frame."""
+    matched = sum(match_keys(p, a) for p, a in zip(predicted, animator))
+    return matched, sum(map(len, predicted)), sum(map(len, animator))
+
+
 def key_scores(predicted: list[list[np.ndarray]], animator: list[np.ndarray]) -> tuple[float, float]:
     """(mean F1 over keyed controllers, density ratio); ``predicted[s][k]`` are frames, ``animator[s]`` (T, K) flags."""
     n_ctl = animator[0].shape[1]
     f1s, n_pred_total, n_true_total = [], 0, 0
     for k in range(n_ctl):
-        matched = n_pred = n_true = 0
-        for frames, keys in zip(predicted, animator):
-            truth = np.flatnonzero(keys[:, k])
-            matched += match_keys(frames[k], truth)
-            n_pred, n_true = n_pred + len(frames[k]), n_true + len(truth)
+        matched, n_pred, n_true = match_counts([frames[k] for frames in predicted], [np.flatnonzero(keys[:, k]) for keys in animator])
         n_pred_total, n_true_total = n_pred_total + n_pred, n_true_total + n_true
         if n_true:
             f1s.append(2 * matched / (n_pred + n_true))

@@ -25,7 +25,7 @@ from a2r.audio import FeatureCache, FeatureConfig
 from a2r.bundle import RegionModel
 from a2r.config import load_params, section
 from a2r.dataset import RegionData, closure_of, load_region
-from a2r.evaluation import ShotResult, evaluate, match_keys, write_metrics
+from a2r.evaluation import ShotResult, evaluate, match_counts, write_metrics
 from a2r.ingest import ProjectPaths
 from a2r.keys import Contact, KeyConfig, calibrate_thresholds, contact_frames
 from a2r.nets.audionet import AudioNet, AudioNetConfig
@@ -122,9 +122,8 @@ def calibrate_contact(model: RegionModel, data: RegionData, closure: tuple[int, 
     animator = [contact_frames(s.values[:, index], closed_above) for s in data.val]
     best_f1, best_level = -1.0, closed_above
     for level in np.round(np.arange(closed_above, 0.2, -0.05), 2):  # strict to lenient: a tie keeps the stricter
-        found = [contact_frames(p, level) for p in predicted]
-        matched = sum(match_keys(f, a) for f, a in zip(found, animator))
-        f1 = 2 * matched / max(sum(map(len, found)) + sum(map(len, animator)), 1)
+        matched, n_found, n_animator = match_counts([contact_frames(p, level) for p in predicted], animator)
+        f1 = 2 * matched / max(n_found + n_animator, 1)
         if f1 > best_f1:
             best_f1, best_level = f1, float(level)
     closed = np.concatenate([s.values[contact_frames(s.values[:, index], closed_above), index] for s in data.train])

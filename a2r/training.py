@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 import threading
 import time
@@ -30,6 +29,7 @@ from safetensors.torch import load_file, save_file
 from a2r.atomic import atomic_path, write_text_atomic
 from a2r.audio import SILENCE_DB
 from a2r.dataset import RegionData, ShotData
+from a2r.env import usable_cores
 from a2r.nets.audionet import AudioNet, AudioNetConfig
 from a2r.nets.cvae import CVAE, CVAEConfig
 from a2r.nets.keynet import KeyNet, KeyNetConfig
@@ -72,7 +72,7 @@ class History:
 
 def share_cores(parallel: int) -> None:
     """Give each of ``parallel`` concurrent trainings its share of the cores (torch's pool is per process)."""
-    torch.set_num_threads(max(1, (os.cpu_count() or 1) // parallel))
+    torch.set_num_threads(max(1, usable_cores() // parallel))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -355,7 +355,7 @@ def augment(windows: torch.Tensor, generator: torch.Generator, config: TrainConf
 
 
 def _masked_mean(error: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Mean of (B, T, …) ``error`` over the frames where (B, T) ``mask`` is set."""
+    """Mean of (B, T, …) ``error`` over frames, each weighted by (B, T) ``mask`` (0 leaves it out)."""
     per_frame = error.reshape(*error.shape[:2], -1).mean(-1)  # (B, T)
     return (per_frame * mask).sum() / mask.sum().clamp(min=1)
 
@@ -410,8 +410,7 @@ def train_audionet(
         decoded = cvae.decode(z, emotion)  # (B, T, K)
         latent_error = _masked_mean((z - batch["z"]).pow(2), batch["mask"])
         weight = closure_weights(batch["values"], batch["mask"], closure, config.closure_weight)  # (B, T)
-        decoded_error = (decoded - batch["values"]).pow(2).mean(-1)  # (B, T)
-        return latent_error + config.decoded_weight * (decoded_error * weight).sum() / weight.sum().clamp(min=1)
+        return latent_error + config.decoded_weight * _masked_mean((decoded - batch["values"]).pow(2), weight)
 
     train_set = chunk_batches(data, data.train, train, latents(cvae, data.train))
     val_set = fixed_batches(chunk_batches(data, data.val, train, latents(cvae, data.val)))

@@ -10,6 +10,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 from prefect import flow, get_run_logger, task
 from prefect.cache_policies import NO_CACHE
@@ -23,9 +24,11 @@ from a2r.ingest import ProjectPaths
 from a2r.nets.audionet import AudioNet
 from a2r.nets.cvae import CVAE
 from a2r.nets.keynet import KeyNet
-from a2r.rig import load_registry
+from a2r.rig import Character, Region, load_registry
 from a2r.tracking import log_training
 from a2r.training import History, share_cores, train_audionet, train_cvae, train_keynet
+
+Net = TypeVar("Net", CVAE, AudioNet, KeyNet)
 
 
 @dataclass(frozen=True)
@@ -39,48 +42,44 @@ class RegionResult:
 
 
 @task(name="features", cache_policy=NO_CACHE)
-def features(root: str, character: str, region: str, settings: Settings) -> RegionData:
-    paths = ProjectPaths.at(root)
-    rig = load_registry(paths.registry)[character]
-    return load_region(paths, rig, region, settings.features, settings.train.val_share, feature_cache(root))
+def features(root: str, rig: Character, region: str, settings: Settings) -> RegionData:
+    return load_region(ProjectPaths.at(root), rig, region, settings.features, settings.train.val_share, feature_cache(root))
 
 
-def _report(history: History) -> None:
+def _reported(trained: tuple[Net, History]) -> tuple[Net, History]:
+    """A trained net and its history, after logging how its training went."""
+    history = trained[1]
     if history.resumed_from is not None:
         # A warning, so the terminal shows it: an earlier run of this net was interrupted.
         get_run_logger().warning("%s: resumed after epoch %d from its checkpoint", history.net, history.resumed_from)
     get_run_logger().info("%s: best validation loss %.5f at epoch %d of %d", history.net, history.best_val, history.best_epoch, len(history.epochs))
+    return trained
 
 
 @task(name="train-cvae", cache_policy=NO_CACHE)
 def cvae_task(data: RegionData, settings: Settings, paths: RunPaths) -> tuple[CVAE, History]:
-    model, history = train_cvae(data, settings.cvae, settings.train, net_checkpoints(paths, "cvae", data, settings, settings.cvae))
-    _report(history)
-    return model, history
+    return _reported(train_cvae(data, settings.cvae, settings.train, net_checkpoints(paths, "cvae", data, settings, settings.cvae)))
 
 
 @task(name="train-audionet", cache_policy=NO_CACHE)
-def audionet_task(data: RegionData, cvae: tuple[CVAE, History], settings: Settings, paths: RunPaths) -> tuple[AudioNet, History]:
-    closure = closure_of(data, load_registry(ProjectPaths.at(paths.root).registry)[data.character].regions[data.region])
+def audionet_task(data: RegionData, cvae: tuple[CVAE, History], settings: Settings, paths: RunPaths, region: Region) -> tuple[AudioNet, History]:
+    closure = closure_of(data, region)
     upstream = net_checkpoints(paths, "cvae", data, settings, settings.cvae).fingerprint
     checkpoints = net_checkpoints(paths, "audionet", data, settings, settings.audionet, settings.cvae.model_dump(), upstream, closure)
-    model, history = train_audionet(data, cvae[0], settings.audionet, settings.train, checkpoints, closure)
-    _report(history)
-    return model, history
+    return _reported(train_audionet(data, cvae[0], settings.audionet, settings.train, checkpoints, closure))
 
 
 @task(name="train-keynet", cache_policy=NO_CACHE)
 def keynet_task(data: RegionData, settings: Settings, paths: RunPaths) -> tuple[KeyNet, History]:
-    model, history = train_keynet(data, settings.keynet, settings.train, net_checkpoints(paths, "keynet", data, settings, settings.keynet))
-    _report(history)
-    return model, history
+    return _reported(train_keynet(data, settings.keynet, settings.train, net_checkpoints(paths, "keynet", data, settings, settings.keynet)))
 
 
 @task(name="evaluate", cache_policy=NO_CACHE)
-def evaluate_task(data: RegionData, cvae: tuple[CVAE, History], audionet: tuple[AudioNet, History], keynet: tuple[KeyNet, History], settings: Settings, paths: RunPaths, train_seconds: float) -> tuple[dict, list[Path]]:
-    rig = load_registry(ProjectPaths.at(paths.root).registry)[data.character]
-    model = assemble(data, rig.regions[data.region], settings, cvae[0], audionet[0], keynet[0])
-    metrics, results = evaluate(model, data, rig.regions[data.region], settings.reduce_tolerance, train_seconds)
+def evaluate_task(
+    data: RegionData, cvae: tuple[CVAE, History], audionet: tuple[AudioNet, History], keynet: tuple[KeyNet, History], settings: Settings, paths: RunPaths, region: Region, train_seconds: float
+) -> tuple[dict, list[Path]]:
+    model = assemble(data, region, settings, cvae[0], audionet[0], keynet[0])
+    metrics, results = evaluate(model, data, region, settings.reduce_tolerance, train_seconds)
     write_metrics(paths.metrics, metrics)
     model.save(paths.bundle)
     return metrics, write_plots(model, results, [cvae[1], audionet[1], keynet[1]], paths.plots)
@@ -101,14 +100,15 @@ def train_region(root: str, character: str, region: str) -> RegionResult:
     """Train, evaluate and log one character x region."""
     settings = Settings.from_params(root)
     paths = RunPaths(Path(root).resolve(), character, region)
-    data = features(root, character, region, settings)
+    rig = load_registry(ProjectPaths.at(root).registry)[character]  # read once, handed to the tasks
+    data = features(root, rig, region, settings)
     started = time.perf_counter()
     keynet = keynet_task.submit(data, settings, paths)  # independent of the other two: runs beside them
     cvae = cvae_task.submit(data, settings, paths)
-    audionet = audionet_task.submit(data, cvae, settings, paths)
+    audionet = audionet_task.submit(data, cvae, settings, paths, rig.regions[region])
     cvae_result, audionet_result, keynet_result = cvae.result(), audionet.result(), keynet.result()
     train_seconds = time.perf_counter() - started
-    metrics, plots = evaluate_task(data, cvae_result, audionet_result, keynet_result, settings, paths, train_seconds)
+    metrics, plots = evaluate_task(data, cvae_result, audionet_result, keynet_result, settings, paths, rig.regions[region], train_seconds)
     run_id = log_task(paths, settings, [cvae_result[1], audionet_result[1], keynet_result[1]], metrics, plots, data.table_digest)
     get_run_logger().info("%s %s: value_rmse %.4f, key_f1 %.3f, MLflow run %s", character, region, metrics["value_rmse"], metrics["key_f1"], run_id)
     return RegionResult(character, region, metrics, run_id, plots, paths.bundle)
