@@ -27,9 +27,11 @@ How each tangent type resolves to a slope (per frame, at key ``i`` with neighbou
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from collections.abc import Sequence
 from enum import StrEnum
 from functools import cache
+from itertools import repeat
 
 import numpy as np
 
@@ -90,24 +92,57 @@ class Key:
     breakdown: bool = False
 
 
-@dataclass(frozen=True, slots=True)
 class Curve:
-    """A sorted sequence of keys with infinities; evaluates like a Maya animCurve."""
+    """A sorted sequence of keys with infinities; evaluates like a Maya animCurve. Immutable.
 
-    keys: tuple[Key, ...]
-    weighted: bool = False
-    pre_infinity: Infinity = Infinity.CONSTANT
-    post_infinity: Infinity = Infinity.CONSTANT
-    kind: CurveKind = CurveKind.UNITLESS
-    _resolved: tuple = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
-    _spans: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
-    _codes: tuple = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
-    _times: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
-    _values: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
+    Held as columns (key times, values, tangent type codes), which is all evaluation needs; a
+    reader that has the columns builds it with :meth:`from_columns`, and the :class:`Key` objects
+    are then made only when ``keys`` is asked for (making them cost more than parsing a file).
+    """
 
-    def __post_init__(self) -> None:
-        times = np.array([k.time for k in self.keys], dtype=float)
-        values = np.array([k.value for k in self.keys], dtype=float)
+    __slots__ = ("weighted", "pre_infinity", "post_infinity", "kind", "_keys", "_columns", "_times", "_values", "_codes", "_resolved", "_spans")
+
+    def __init__(
+        self,
+        keys: tuple[Key, ...] | list[Key] = (),
+        weighted: bool = False,
+        pre_infinity: Infinity = Infinity.CONSTANT,
+        post_infinity: Infinity = Infinity.CONSTANT,
+        kind: CurveKind = CurveKind.UNITLESS,
+    ) -> None:
+        keys = tuple(keys)
+        in_codes = np.fromiter((_TYPE_CODE[k.in_type] for k in keys), dtype=np.int8, count=len(keys))
+        out_codes = np.fromiter((_TYPE_CODE[k.out_type] for k in keys), dtype=np.int8, count=len(keys))
+        times = np.array([k.time for k in keys], dtype=float)
+        values = np.array([k.value for k in keys], dtype=float)
+        self._set(keys, None, times, values, (in_codes, out_codes), weighted, pre_infinity, post_infinity, kind)
+
+    @classmethod
+    def from_columns(
+        cls,
+        times: np.ndarray | list[float],
+        values: np.ndarray | list[float],
+        in_types: list[Tangent],
+        out_types: list[Tangent],
+        tan_locked: list[bool],
+        weight_locked: list[bool],
+        breakdown: list[bool],
+        weighted: bool = False,
+        pre_infinity: Infinity = Infinity.CONSTANT,
+        post_infinity: Infinity = Infinity.CONSTANT,
+        kind: CurveKind = CurveKind.UNITLESS,
+    ) -> Curve:
+        """The curve of keys given column by column, none of them ``fixed`` (no tangent vectors)."""
+        if Tangent.FIXED in in_types or Tangent.FIXED in out_types:
+            raise ValueError("from_columns takes no fixed tangents: build the Keys with their vectors")
+        curve = cls.__new__(cls)
+        codes = (np.fromiter(map(_TYPE_CODE.__getitem__, in_types), dtype=np.int8, count=len(in_types)),
+                 np.fromiter(map(_TYPE_CODE.__getitem__, out_types), dtype=np.int8, count=len(out_types)))
+        columns = (in_types, out_types, tan_locked, weight_locked, breakdown)
+        curve._set(None, columns, np.array(times, dtype=float), np.array(values, dtype=float), codes, weighted, pre_infinity, post_infinity, kind)
+        return curve
+
+    def _set(self, keys, columns, times, values, codes, weighted, pre_infinity, post_infinity, kind) -> None:
         finite = np.isfinite(times) & np.isfinite(values)
         if not finite.all():
             i = int(np.argmin(finite))
@@ -116,9 +151,46 @@ class Curve:
         if not rising.all():
             i = int(np.argmin(rising)) + 1
             raise ValueError(f"key times must increase strictly: key {i} at {times[i]} follows {times[i - 1]}")
-        times.flags.writeable = values.flags.writeable = False  # shared by every caller: read only
-        object.__setattr__(self, "_times", times)
-        object.__setattr__(self, "_values", values)
+        for array in (times, values, *codes):
+            array.flags.writeable = False  # shared by every caller: read only
+        fields = {"weighted": bool(weighted), "pre_infinity": Infinity(pre_infinity), "post_infinity": Infinity(post_infinity), "kind": CurveKind(kind),
+                  "_keys": keys, "_columns": columns, "_times": times, "_values": values, "_codes": codes, "_resolved": None, "_spans": None}
+        for name, value in fields.items():
+            object.__setattr__(self, name, value)
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"Curve is immutable: cannot set {name!r}")
+
+    def __reduce__(self):  # copies and pickles rebuild it from its keys
+        return (Curve, (self.keys, self.weighted, self.pre_infinity, self.post_infinity, self.kind))
+
+    def _identity(self) -> tuple:
+        return (self.keys, self.weighted, self.pre_infinity, self.post_infinity, self.kind)
+
+    def __eq__(self, other: object) -> bool:
+        return self._identity() == other._identity() if isinstance(other, Curve) else NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self._identity())
+
+    def __repr__(self) -> str:
+        return (f"Curve(keys={self.keys!r}, weighted={self.weighted!r}, pre_infinity={self.pre_infinity!r}, "
+                f"post_infinity={self.post_infinity!r}, kind={self.kind!r})")
+
+    @property
+    def keys(self) -> tuple[Key, ...]:
+        """The keys, made from the columns on first use when the curve was built from them."""
+        if self._keys is None:
+            in_types, out_types, tan_locked, weight_locked, breakdown = self._columns
+            n = len(self._times)
+            keys = tuple(map(Key, self._times.tolist(), self._values.tolist(), in_types, out_types, repeat(None, n), repeat(None, n), tan_locked, weight_locked, breakdown))
+            object.__setattr__(self, "_keys", keys)
+        return self._keys
+
+    @property
+    def n_keys(self) -> int:
+        """How many keys, without making Key objects."""
+        return len(self._times)
 
     @property
     def times(self) -> np.ndarray:
@@ -130,9 +202,9 @@ class Curve:
         """Key values, read only."""
         return self._values
 
-    def with_keys(self, keys: tuple[Key, ...] | list[Key]) -> Curve:
-        """The same curve settings with other keys."""
-        return replace(self, keys=tuple(keys))
+    def replace(self, **changes: object) -> Curve:
+        """A copy with some of ``keys``, ``weighted``, ``pre_infinity``, ``post_infinity``, ``kind`` changed."""
+        return Curve(**dict(zip(("keys", "weighted", "pre_infinity", "post_infinity", "kind"), self._identity())) | changes)
 
     def slopes(self) -> tuple[np.ndarray, np.ndarray]:
         """Resolved in and out slopes at every key, in value units per frame."""
@@ -149,7 +221,7 @@ class Curve:
     def _span_kinds(self) -> np.ndarray:
         """Per span (key i to i+1): curved, linear, step or stepnext; cached like the handles."""
         if self._spans is None:
-            in_codes, out_codes = self._type_codes()
+            in_codes, out_codes = self._codes
             out, next_in = out_codes[:-1], in_codes[1:]
             linear = _TYPE_CODE[Tangent.LINEAR]
             kinds = np.select(
@@ -160,14 +232,9 @@ class Curve:
             object.__setattr__(self, "_spans", kinds.astype(np.int8))
         return self._spans
 
-    def _type_codes(self) -> tuple[np.ndarray, np.ndarray]:
-        """Every key's in and out tangent type as its ``_TYPE_CODE``; read from the keys once."""
-        if self._codes is None:
-            n = len(self.keys)
-            in_codes = np.fromiter((_TYPE_CODE[k.in_type] for k in self.keys), dtype=np.int8, count=n)
-            out_codes = np.fromiter((_TYPE_CODE[k.out_type] for k in self.keys), dtype=np.int8, count=n)
-            object.__setattr__(self, "_codes", (in_codes, out_codes))
-        return self._codes
+    def _fixed_vectors(self, outside: bool) -> list[tuple[float, float] | None]:
+        """Every key's stored in (or out) tangent vector; only keys can have them (see from_columns)."""
+        return [k.out_tangent if outside else k.in_tangent for k in self.keys]
 
     def tangents(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(in slopes, out slopes, in handle lengths, out handle lengths), computed once per curve."""
@@ -191,11 +258,11 @@ class Clip:
     @property
     def frame_range(self) -> tuple[float, float]:
         """First and last key time over all curves."""
-        starts = [c.keys[0].time for c in self.curves.values() if c.keys]
-        ends = [c.keys[-1].time for c in self.curves.values() if c.keys]
+        starts = [c.times[0] for c in self.curves.values() if c.n_keys]
+        ends = [c.times[-1] for c in self.curves.values() if c.n_keys]
         if not starts:
             return (0.0, 0.0)
-        return (min(starts), max(ends))
+        return (float(min(starts)), float(max(ends)))
 
 
 # --- tangent resolution -------------------------------------------------------------------------
@@ -260,9 +327,8 @@ def resolve_tangents(curve: Curve) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     side gets the length of its span, which puts the Bezier control point at a third of the span
     (the Hermite-equivalent default).
     """
-    keys = curve.keys
-    n = len(keys)
     t, v = curve.times, curve.values
+    n = len(t)
     if n == 0:
         empty = np.zeros(0)
         return empty, empty, empty, empty
@@ -319,10 +385,10 @@ def resolve_tangents(curve: Curve) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
                 slope[at] = row[at] if isinstance(row, np.ndarray) else row
         return slope, length
 
-    in_codes, out_codes = curve._type_codes()
+    in_codes, out_codes = curve._codes
     fixed = _TYPE_CODE[Tangent.FIXED]
-    in_vectors = [k.in_tangent for k in keys] if (in_codes == fixed).any() else []
-    out_vectors = [k.out_tangent for k in keys] if (out_codes == fixed).any() else []
+    in_vectors = curve._fixed_vectors(outside=False) if (in_codes == fixed).any() else []
+    out_vectors = curve._fixed_vectors(outside=True) if (out_codes == fixed).any() else []
     in_slope, in_len = side(in_codes, secant_prev, False, in_vectors)
     out_slope, out_len = side(out_codes, secant_next, True, out_vectors)
     return in_slope, out_slope, in_len, out_len
@@ -345,20 +411,25 @@ def _bezier_param(x0: np.ndarray, x1: np.ndarray, x2: np.ndarray, x3: np.ndarray
     return 0.5 * (lo + hi)
 
 
-def _segments(curve: Curve, t: np.ndarray) -> np.ndarray:
-    """Values for times inside [first key, last key]."""
-    keys = curve.keys
-    kt = curve.times
-    kv = curve.values
-    in_slope, out_slope, in_len, out_len = curve.tangents()
-    n = len(keys)
-    idx = np.clip(np.searchsorted(kt, t, side="right") - 1, 0, n - 2)
+def _span_index(curve: Curve, t: np.ndarray) -> np.ndarray:
+    """The span (index of its first key) each time falls in; times outside use the end spans."""
+    return np.clip(np.searchsorted(curve.times, t, side="right") - 1, 0, len(curve.times) - 2)
+
+
+def _segments(kt: np.ndarray, kv: np.ndarray, tangents: tuple[np.ndarray, ...], span_kinds: np.ndarray, weighted: bool, idx: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Values for times inside their span [kt[idx], kt[idx + 1]].
+
+    The key arrays may hold several curves end to end (``sample_many``): ``idx`` never points at a
+    curve's last key, so a span never crosses into the next curve. ``span_kinds[i]`` is the kind of
+    the span starting at key ``i``.
+    """
+    in_slope, out_slope, in_len, out_len = tangents
     t0, t1 = kt[idx], kt[idx + 1]
     v0, v1 = kv[idx], kv[idx + 1]
     m0, m1 = out_slope[idx], in_slope[idx + 1]
     h = t1 - t0
 
-    if curve.weighted:
+    if weighted:
         # Control points a third of each handle away from its key; their times are clamped into the
         # span, which keeps the time polynomial monotone so one parameter solves each time.
         ox, ix = out_len[idx] / 3.0, in_len[idx + 1] / 3.0
@@ -374,7 +445,7 @@ def _segments(curve: Curve, t: np.ndarray) -> np.ndarray:
         s2, s3 = s * s, s * s * s
         values = (2 * s3 - 3 * s2 + 1) * v0 + (s3 - 2 * s2 + s) * h * m0 + (-2 * s3 + 3 * s2) * v1 + (s3 - s2) * h * m1
 
-    span_kind = curve._span_kinds()[idx]
+    span_kind = span_kinds[idx]
     values = np.where(span_kind == _SPAN_LINEAR, v0 + (t - t0) * (v1 - v0) / h, values)
     values = np.where(span_kind == _SPAN_STEP, v0, values)
     values = np.where(span_kind == _SPAN_STEPNEXT, v1, values)
@@ -384,35 +455,67 @@ def _segments(curve: Curve, t: np.ndarray) -> np.ndarray:
 
 
 def _sample(curve: Curve, t: np.ndarray) -> np.ndarray:
-    keys = curve.keys
-    if not keys:
+    n = curve.n_keys
+    if n == 0:
         return np.zeros_like(t)
-    if len(keys) == 1:
-        return np.full_like(t, keys[0].value)
-    first, last = keys[0], keys[-1]
-    span = last.time - first.time
+    if n == 1:
+        return np.full_like(t, curve.values[0])
+    first, last = float(curve.times[0]), float(curve.times[-1])
+    span = last - first
     in_slope, out_slope, _, _ = curve.tangents()
 
-    inner = np.clip(t, first.time, last.time)
+    inner = np.clip(t, first, last)
     offset = np.zeros_like(t)
     linear_extra = np.zeros_like(t)
     for infinity, outside, edge_slope, edge_time in (
-        (curve.pre_infinity, t < first.time, in_slope[0], first.time),
-        (curve.post_infinity, t > last.time, out_slope[-1], last.time),
+        (curve.pre_infinity, t < first, in_slope[0], first),
+        (curve.post_infinity, t > last, out_slope[-1], last),
     ):
         if not outside.any() or infinity is Infinity.CONSTANT:
             continue
         if infinity is Infinity.LINEAR:
             linear_extra = np.where(outside, (t - edge_time) * edge_slope, linear_extra)
             continue
-        cycles = np.floor((t - first.time) / span)
-        phase = (t - first.time) - cycles * span
+        cycles = np.floor((t - first) / span)
+        phase = (t - first) - cycles * span
         if infinity is Infinity.OSCILLATE:
             mirrored = np.mod(cycles, 2) == 1
-            local = np.where(mirrored, last.time - phase, first.time + phase)
+            local = np.where(mirrored, last - phase, first + phase)
         else:
-            local = first.time + phase
+            local = first + phase
         inner = np.where(outside, local, inner)
         if infinity is Infinity.CYCLE_RELATIVE:
-            offset = np.where(outside, cycles * (last.value - first.value), offset)
-    return _segments(curve, inner) + offset + linear_extra
+            offset = np.where(outside, cycles * (curve.values[-1] - curve.values[0]), offset)
+    spans = _segments(curve.times, curve.values, curve.tangents(), curve._span_kinds(), curve.weighted, _span_index(curve, inner), inner)
+    return spans + offset + linear_extra
+
+
+def sample_many(curves: Sequence[Curve], times: np.ndarray | list[float]) -> np.ndarray:
+    """Every curve at the same times, shape (curves, times): what ``Curve.sample`` gives, row by row.
+
+    Extraction samples some thirty curves per shot, where numpy's per-call cost outweighs the
+    arithmetic: the common curves (unweighted, two keys or more, constant infinities) are
+    evaluated together in one pass over their keys laid end to end; the others one by one.
+    """
+    t = np.asarray(times, dtype=float)
+    out = np.empty((len(curves), t.size))
+    together = []
+    for row, curve in enumerate(curves):
+        constant = curve.pre_infinity is Infinity.CONSTANT and curve.post_infinity is Infinity.CONSTANT
+        if curve.n_keys >= 2 and not curve.weighted and constant:
+            together.append(row)
+        else:
+            out[row] = curve.sample(t)
+    if not together:
+        return out
+    batch = [curves[row] for row in together]
+    offsets = np.cumsum([0] + [c.n_keys for c in batch[:-1]])
+    inner = np.stack([np.clip(t, c.times[0], c.times[-1]) for c in batch])  # (C, T): constant infinity holds the end keys
+    idx = np.stack([_span_index(c, row) for c, row in zip(batch, inner)]) + offsets[:, None]  # (C, T) into the joined keys
+    kt = np.concatenate([c.times for c in batch])
+    kv = np.concatenate([c.values for c in batch])
+    tangents = tuple(np.concatenate(side) for side in zip(*(c.tangents() for c in batch)))
+    # Each curve's span kinds, padded at its last key (never a span start) so they index like its keys.
+    span_kinds = np.concatenate([np.append(c._span_kinds(), _SPAN_CURVED) for c in batch])
+    out[together] = _segments(kt, kv, tangents, span_kinds, False, idx.ravel(), inner.ravel()).reshape(len(batch), t.size)
+    return out

@@ -15,7 +15,7 @@ import pyarrow
 
 from a2r.audio_io import AudioError, load_audio, peak_dbfs
 from a2r.config import IngestConfig
-from a2r.curves import Clip
+from a2r.curves import Clip, sample_many
 from a2r.formats import ParseError, read_curves
 from a2r.problems import Problem
 from a2r.rig import Character
@@ -66,7 +66,7 @@ def _clip(delivery: Delivery, problems: list[Problem]) -> Clip | None:
     except ParseError as err:
         problems.append(Problem("curves", err.message, file=name, line=err.line))
         return None
-    if not any(c.keys for c in clip.curves.values()):
+    if not any(c.n_keys for c in clip.curves.values()):
         problems.append(Problem("curves", "the curves file holds no keys", file=name))
         return None
     return clip
@@ -99,13 +99,13 @@ def controller_frames(clip: Clip, character: Character, shot_id: str, start: int
     is_key = np.zeros((len(names), n), dtype=bool)
     in_slope = np.full((len(names), n), np.nan)
     out_slope = np.full((len(names), n), np.nan)
+    keyed = {row: clip.curves[name] for row, name in enumerate(names) if name in clip.curves and clip.curves[name].n_keys}
     for row, name in enumerate(names):
-        curve = clip.curves.get(name)
-        if curve is None or not curve.keys:
-            controller = character.controller(name)
-            values[row] = controller.default if controller.default is not None else 0.0
-            continue
-        values[row] = curve.sample(frames.astype(float))
+        if row not in keyed:
+            default = character.controller(name).default
+            values[row] = default if default is not None else 0.0
+    values[list(keyed)] = sample_many(list(keyed.values()), frames.astype(float))
+    for row, curve in keyed.items():
         times = curve.times
         nearest = np.rint(times)
         on_frame = (np.abs(times - nearest) <= KEY_TIME_TOLERANCE) & (nearest >= start) & (nearest <= end)
@@ -134,7 +134,8 @@ def _text(words: list[str], picks: np.ndarray) -> pd.Series:
 
 
 def extract_shot(delivery: Delivery, character: Character, config: IngestConfig) -> ShotOutcome:
-    """Parse, evaluate and check one shot; every problem found is reported, not just the first."""
+    """Hash, parse, evaluate and check one shot; every problem found is reported, not just the first."""
+    delivery = delivery.hashed()
     problems = list(delivery.problems)
     if problems:
         return ShotOutcome(delivery, problems=tuple(problems))

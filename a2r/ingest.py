@@ -111,13 +111,20 @@ def _stored_hash(path: Path) -> tuple[str | None, str | None]:
 
 
 def plan_ingest(paths: ProjectPaths, character: str) -> IngestPlan:
-    """Compare the deliveries' content hashes with what the last ingest stored."""
-    deliveries = discover(paths.shots / character, character)
+    """Compare the deliveries' content hashes with what the last ingest stored.
+
+    Only shots the last ingest saw are hashed here: a new shot is extracted whatever its hash, and
+    is hashed where it is extracted (on the worker processes).
+    """
     accepted = dict(_stored_hash(p) for p in (paths.tables / character / "shots").glob("*.json"))
     quarantined = dict(_stored_hash(p) for p in (paths.quarantine / character).glob("*.json"))
+    seen = accepted.keys() | quarantined.keys()
+    deliveries = [d.hashed() if d.shot_id in seen else d for d in discover(paths.shots / character, character, hashed=False)]
     extract, unchanged, unchanged_bad = [], [], []
     for d in deliveries:
-        if accepted.get(d.shot_id) == d.content_sha256 and paths.part(character, d.shot_id).is_file():
+        if d.content_sha256 is None:
+            extract.append(d)
+        elif accepted.get(d.shot_id) == d.content_sha256 and paths.part(character, d.shot_id).is_file():
             unchanged.append(d)
         elif quarantined.get(d.shot_id) == d.content_sha256:
             unchanged_bad.append(d)

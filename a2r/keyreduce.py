@@ -181,7 +181,7 @@ def reduce_curve(curve: Curve, config: ReduceConfig = ReduceConfig()) -> Reducti
     first, last = int(np.floor(curve.keys[0].time)), int(np.ceil(curve.keys[-1].time))
     frames = np.arange(first, last + 1, dtype=float)
     reduction = reduce_values(curve.sample(frames), float(first), config)
-    return replace(reduction, curve=replace(reduction.curve, kind=curve.kind))
+    return replace(reduction, curve=reduction.curve.replace(kind=curve.kind))
 
 
 @dataclass(frozen=True)

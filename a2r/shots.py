@@ -39,7 +39,7 @@ import os
 import re
 import stat
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -227,7 +227,8 @@ class Delivery:
 
     Paths are under the character folder as given (symlinks not resolved), so
     ``audio.relative_to(character_dir)`` works. ``files`` are the shot's own files (unknown extras
-    left out), sorted; ``content_sha256`` covers their names and bytes.
+    left out), sorted; ``content_sha256`` covers their names and bytes (None until ``hashed()``
+    when discovered with ``hashed=False``).
     """
 
     character: str
@@ -238,7 +239,7 @@ class Delivery:
     spec_path: Path | None
     phones: Path | None
     files: tuple[Path, ...]
-    content_sha256: str
+    content_sha256: str | None
     problems: tuple[Problem, ...]
 
     @property
@@ -246,10 +247,20 @@ class Delivery:
         """Whether discovery found nothing wrong (the contents are checked later, by extraction)."""
         return not self.problems
 
+    def hashed(self) -> Delivery:
+        """This delivery with its content hash (read from its files now if discovery left it out)."""
+        if self.content_sha256 is not None:
+            return self
+        problems: list[Problem] = []
+        digests = {p.name: digest for p in self.files if (digest := _file_sha256(p, problems)) is not None}
+        return replace(self, content_sha256=_content_hash(digests), problems=self.problems + tuple(problems))
 
-def discover(character_dir: str | Path, character: str) -> list[Delivery]:
+
+def discover(character_dir: str | Path, character: str, hashed: bool = True) -> list[Delivery]:
     """Every shot under ``character_dir`` (``data/shots/<character>``), sorted by shot id.
 
+    With ``hashed=False`` the files are checked but not read: ``Delivery.hashed()`` reads them
+    when the hash is needed (ingest hashes new shots in its worker processes).
     Raises FileNotFoundError / NotADirectoryError when ``character_dir`` is not a folder.
     """
     character_dir = Path(character_dir)
@@ -270,7 +281,7 @@ def discover(character_dir: str | Path, character: str) -> list[Delivery]:
             continue  # a plain file beside the shots
         nested = [] if _has_shot_files(path) else _nested_shots(root, path, (name,), 1, {os.path.realpath(path)})
         for folder, parts in nested or [(path, (name,))]:
-            deliveries.append(_delivery(root, character, folder, parts))
+            deliveries.append(_delivery(root, character, folder, parts, hashed))
     return sorted(deliveries, key=lambda d: d.shot_id)
 
 
@@ -370,7 +381,7 @@ def _broken_delivery(character: str, shot_id: str, folder: Path, problem: Proble
     return Delivery(character, shot_id, folder, None, None, None, None, (), _content_hash({}), problems)
 
 
-def _delivery(root: Path, character: str, folder: Path, parts: tuple[str, ...]) -> Delivery:
+def _delivery(root: Path, character: str, folder: Path, parts: tuple[str, ...], hashed: bool) -> Delivery:
     shot_id = "/".join(parts)
     problems = _shot_id_problems(parts)
     try:
@@ -380,13 +391,18 @@ def _delivery(root: Path, character: str, folder: Path, parts: tuple[str, ...]) 
         return Delivery(character, shot_id, folder, None, None, None, None, (), _content_hash({}), tuple(problems))
 
     present = [n for n in names if n in SHOT_FILE_NAMES]  # every shot file there, usable or not
-    digests: dict[str, str] = {}  # the usable ones
+    usable = []
     for name in present:
         if name in POSE_NAMES and "curves.ma" not in present:
             continue  # a pose map only means something beside a .ma
-        digest = _file_digest(root, folder / name, name, problems)
+        if _usable_file(root, folder / name, name, problems):
+            usable.append(name)
+    digests: dict[str, str] = {}  # of the usable files that could be read
+    for name in usable if hashed else ():
+        digest = _file_sha256(folder / name, problems)
         if digest is not None:
             digests[name] = digest
+    readable = set(digests) if hashed else set(usable)
 
     def role(candidates: Sequence[str], what: str, required: bool) -> Path | None:
         found = [n for n in candidates if n in present]
@@ -398,7 +414,7 @@ def _delivery(root: Path, character: str, folder: Path, parts: tuple[str, ...]) 
             message = f"{len(found)} {what} files ({', '.join(found)}); deliver exactly one"
             problems.append(Problem("layout", message, file=found[1]))
             return None
-        return folder / found[0] if found[0] in digests else None
+        return folder / found[0] if found[0] in readable else None
 
     audio = role(AUDIO_NAMES, "audio", True)
     curves = role(CURVES_NAMES, "curves", True)
@@ -406,8 +422,8 @@ def _delivery(root: Path, character: str, folder: Path, parts: tuple[str, ...]) 
         role(POSE_NAMES, "pose", False)
     spec_path = role((SPEC_NAME,), "shot spec", True)
     phones = role((PHONES_NAME,), "phones", False)
-    files = tuple(folder / n for n in sorted(digests))
-    return Delivery(character, shot_id, folder, audio, curves, spec_path, phones, files, _content_hash(digests), tuple(problems))
+    files = tuple(folder / n for n in sorted(readable))
+    return Delivery(character, shot_id, folder, audio, curves, spec_path, phones, files, _content_hash(digests) if hashed else None, tuple(problems))
 
 
 def _missing_message(what: str, candidates: Sequence[str], names: list[str]) -> str:
@@ -420,22 +436,31 @@ def _missing_message(what: str, candidates: Sequence[str], names: list[str]) -> 
     return message
 
 
-def _file_digest(root: Path, path: Path, name: str, problems: list[Problem]) -> str | None:
-    """The sha256 of one shot file, streamed; None (and a problem) when it may not or can't be read."""
+def _usable_file(root: Path, path: Path, name: str, problems: list[Problem]) -> bool:
+    """Whether a shot file may be read (a regular file, no symlink out); else False and a problem."""
     if path.is_symlink():
         trouble = _link_trouble(root, path)
         if trouble:
             problems.append(Problem("symlink", f"{name} {trouble}", file=name))
-            return None
+            return False
     try:
         info = os.stat(path)
-        if not stat.S_ISREG(info.st_mode):
-            problems.append(Problem("layout", f"{name} is not a regular file", file=name))
-            return None
+    except OSError as exc:
+        problems.append(Problem("layout", f"cannot read {name}: {exc.strerror or exc}", file=name))
+        return False
+    if not stat.S_ISREG(info.st_mode):
+        problems.append(Problem("layout", f"{name} is not a regular file", file=name))
+        return False
+    return True
+
+
+def _file_sha256(path: Path, problems: list[Problem]) -> str | None:
+    """The sha256 of one shot file, streamed; None (and a problem) when it can't be read."""
+    try:
         with open(path, "rb") as handle:
             return hashlib.file_digest(handle, "sha256").hexdigest()
     except OSError as exc:
-        problems.append(Problem("layout", f"cannot read {name}: {exc.strerror or exc}", file=name))
+        problems.append(Problem("layout", f"cannot read {path.name}: {exc.strerror or exc}", file=path.name))
         return None
 
 

@@ -13,17 +13,19 @@ import threading
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from functools import partial
+from functools import cache, partial
 from pathlib import Path
 
 import pandas as pd
-from prefect import flow, get_run_logger, task
+from prefect import Flow, flow, get_run_logger, task
 from prefect.cache_policies import NO_CACHE
 from prefect.events import emit_event
 from prefect.futures import as_completed as prefect_completed
 from prefect.task_runners import ThreadPoolTaskRunner
+from prefect.utilities.annotations import quote
 
 from a2r.config import IngestConfig, load_params, section
+from a2r.env import keep_freed_memory
 from a2r.extract import ShotOutcome
 from a2r.ingest import (
     IngestSummary,
@@ -64,7 +66,7 @@ def extraction_pool(processes: int, broken: ProcessPoolExecutor | None = None) -
                 context.set_forkserver_preload(["a2r.ingest"])
             else:  # Windows: each worker starts afresh
                 context = multiprocessing.get_context("spawn")
-            pool = _pools[processes] = ProcessPoolExecutor(processes, mp_context=context)
+            pool = _pools[processes] = ProcessPoolExecutor(processes, mp_context=context, initializer=keep_freed_memory)
             for started in [pool.submit(os.getpid) for _ in range(processes)]:  # start them now, not mid-shot
                 started.result()
         return pool
@@ -133,7 +135,8 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
         batches = shot_batches(plan.extract, config.shots_per_task, 1 if processes else config.workers)
         fresh = {}  # rows of the shots accepted now, handed to the rebuild rather than read back
         with progress_bar(len(plan.extract), f"extract {name}") as advance:
-            futures = [extract.submit(paths, batch, character, config, processes, advance) for batch in batches]
+            # quote: Prefect would otherwise walk every delivery and the rig looking for futures.
+            futures = [extract.submit(paths, quote(batch), quote(character), config, processes, advance) for batch in batches]
             for future in prefect_completed(futures):
                 for outcome in future.result():
                     summary.add(outcome)
@@ -146,7 +149,7 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
         summary.extracted.sort()
         # Nothing new: keep the tables as they are (byte for byte) and report from the last run.
         if plan.extract or plan.removed or summary_from_report(paths, summary) is None:
-            rebuild(paths, character, summary, fresh)
+            rebuild(paths, quote(character), summary, quote(fresh))
         summary.collect_quarantine(paths, plan)
     return summary
 
@@ -182,5 +185,10 @@ def run_ingest(root: str | Path = ".", character: str | None = None, shots: str 
     """Run the flow with as many extraction threads as params.yaml asks for."""
     paths = ProjectPaths.at(root, shots)
     config = section(load_params(paths.root / "params.yaml"), "ingest", IngestConfig)
-    runner = ThreadPoolTaskRunner(max_workers=config.workers)
-    return ingest.with_options(task_runner=runner)(str(paths.root), character, str(paths.shots) if shots is not None else None, record_versions)
+    return _ingest_flow(config.workers)(str(paths.root), character, str(paths.shots) if shots is not None else None, record_versions)
+
+
+@cache
+def _ingest_flow(workers: int) -> Flow:
+    """The flow with a thread pool of ``workers`` (each run gets its own copy of the pool); made once per size."""
+    return ingest.with_options(task_runner=ThreadPoolTaskRunner(max_workers=workers))

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from a2r.curves import CLAMPED_TOLERANCE, Curve, Infinity, Key, Tangent
+from a2r.curves import CLAMPED_TOLERANCE, Curve, CurveKind, Infinity, Key, Tangent, sample_many
 
 T = Tangent
 
@@ -253,7 +253,7 @@ def test_clamped_never_overshoots_a_neighbour_of_nearly_the_same_value(curve, de
     # Put key 1 within Maya's clamp tolerance of key 0: the span between them must stay inside.
     keys = list(curve.keys)
     keys[1] = Key(keys[1].time, keys[0].value + delta, T.CLAMPED, T.CLAMPED)
-    curve = curve.with_keys(keys)
+    curve = curve.replace(keys=keys)
     assert within_span(curve, 0)
     for i in range(len(keys) - 1):
         if abs(keys[i + 1].value - keys[i].value) <= CLAMPED_TOLERANCE:
@@ -283,3 +283,65 @@ def test_spline_is_c1_at_keys(curve):
 def test_sample_matches_evaluate(curve):
     t = np.linspace(curve.keys[0].time - 30, curve.keys[-1].time + 30, 57)
     np.testing.assert_array_equal(curve.sample(t), np.array([curve.evaluate(x) for x in t]))
+
+
+# --- columns and batches ------------------------------------------------------------------------
+
+
+def plain(curve: Curve) -> Curve:
+    """The same curve with its fixed sides made spline, so it can be built from columns."""
+    unfixed = lambda kind: T.SPLINE if kind is T.FIXED else kind  # noqa: E731
+    return curve.replace(keys=[Key(k.time, k.value, unfixed(k.in_type), unfixed(k.out_type), None, None, k.tan_locked, k.weight_locked, k.breakdown) for k in curve.keys])
+
+
+def columns_of(curve: Curve) -> Curve:
+    keys = curve.keys
+    return Curve.from_columns(
+        [k.time for k in keys], [k.value for k in keys], [k.in_type for k in keys], [k.out_type for k in keys],
+        [k.tan_locked for k in keys], [k.weight_locked for k in keys], [k.breakdown for k in keys],
+        weighted=curve.weighted, pre_infinity=curve.pre_infinity, post_infinity=curve.post_infinity, kind=curve.kind,
+    )
+
+
+@settings(max_examples=60, deadline=None)
+@given(curves())
+def test_a_curve_built_from_columns_is_the_curve_of_those_keys(curve):
+    curve = plain(curve)
+    built = columns_of(curve)
+    t = np.linspace(curve.times[0] - 5, curve.times[-1] + 5, 41)
+    np.testing.assert_array_equal(built.sample(t), curve.sample(t))
+    assert built == curve and hash(built) == hash(curve)
+    assert built.keys == curve.keys and built.n_keys == len(curve.keys)
+
+
+def test_columns_refuse_fixed_sides_and_bad_times_like_keys_do():
+    with pytest.raises(ValueError, match="fixed"):
+        Curve.from_columns([0.0, 1.0], [0.0, 1.0], [T.FIXED, T.AUTO], [T.AUTO, T.AUTO], [True] * 2, [False] * 2, [False] * 2)
+    with pytest.raises(ValueError, match="increase strictly"):
+        Curve.from_columns([1.0, 1.0], [0.0, 1.0], [T.AUTO] * 2, [T.AUTO] * 2, [True] * 2, [False] * 2, [False] * 2)
+
+
+def test_a_curve_is_immutable_and_survives_pickling():
+    import pickle
+
+    curve = curve_of(THREE, T.CLAMPED, pre_infinity=Infinity.CYCLE)
+    with pytest.raises(AttributeError, match="immutable"):
+        curve.weighted = True
+    with pytest.raises(ValueError):
+        curve.times[0] = 5.0
+    back = pickle.loads(pickle.dumps(curve))
+    assert back == curve and back.pre_infinity is Infinity.CYCLE
+    assert curve.replace(kind=CurveKind.ANGULAR).kind is CurveKind.ANGULAR and curve.kind is CurveKind.UNITLESS
+
+
+infinities = st.sampled_from([Infinity.CONSTANT] * 5 + list(Infinity))  # mostly the batched kind
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(curves(min_keys=0), infinities, infinities), min_size=1, max_size=6))
+def test_sampling_many_curves_together_is_sampling_each(drawn):
+    # Weighted, cycling, single-key and empty curves beside plain ones: every row as Curve.sample gives it.
+    batch = [c.replace(pre_infinity=pre, post_infinity=post) for c, pre, post in drawn]
+    t = np.linspace(-10, 120, 131)
+    expected = np.stack([c.sample(t) for c in batch])
+    np.testing.assert_array_equal(sample_many(batch, t), expected)

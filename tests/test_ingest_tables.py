@@ -92,3 +92,21 @@ def test_rebuild_from_fresh_rows_writes_the_tables_of_the_parts(tmp_path: Path) 
         tables = (paths.frames_table("toy"), paths.shots_table("toy"), paths.report("toy"))
         written[len(fresh)] = (summary, [p.read_bytes() for p in tables])
     assert written[0] == written[2]
+
+
+def test_the_plan_hashes_only_the_shots_the_last_ingest_saw(tmp_path: Path) -> None:
+    root = write_project(tmp_path)
+    for i in range(2):
+        write_shot(root, f"sh{i:03d}", n_frames=30, seed=i)
+    paths = ProjectPaths.at(root)
+    character = load_character(paths.registry / "toy.yaml")
+    first = plan_ingest(paths, "toy")
+    assert [d.content_sha256 for d in first.extract] == [None, None]  # new: hashed where they are extracted
+    for delivery in first.extract:
+        outcome = extract_shot(delivery, character, IngestConfig())
+        assert outcome.delivery.content_sha256 == delivery.hashed().content_sha256
+        store_outcome(paths, "toy", outcome)
+    write_shot(root, "sh002", n_frames=30, seed=2)
+    again = plan_ingest(paths, "toy")
+    assert [d.shot_id for d in again.unchanged] == ["sh000", "sh001"] and all(d.content_sha256 for d in again.unchanged)
+    assert [(d.shot_id, d.content_sha256) for d in again.extract] == [("sh002", None)]

@@ -482,3 +482,23 @@ def test_spec_unreadable(tmp_path):
     assert info.value.line is None and str(info.value).startswith("shot.yaml: not UTF-8")
     with pytest.raises(ShotSpecError, match="cannot read"):
         load_shot_spec(tmp_path / "missing" / "shot.yaml")
+
+
+def test_a_delivery_found_without_reading_hashes_to_the_same_content_later(tmp_path):
+    folder = _shot(tmp_path, "sh010")
+    (folder / "phones.json").symlink_to("/etc/hostname")  # checked without reading: still refused
+    hashed = _only(tmp_path)
+    assert _checks(hashed) == [("symlink", "phones.json")]
+    [unread] = discover(tmp_path, "mira", hashed=False)
+    assert unread.content_sha256 is None and unread.files == hashed.files and unread.problems == hashed.problems
+    assert unread.hashed() == hashed and hashed.hashed() is hashed
+
+
+def test_a_file_that_vanishes_before_hashing_is_a_problem_of_the_shot(tmp_path):
+    folder = _shot(tmp_path, "sh010")
+    [unread] = discover(tmp_path, "mira", hashed=False)
+    (folder / "curves.anim").unlink()
+    later = unread.hashed()
+    assert len(later.content_sha256) == 64
+    assert [(p.check, p.file) for p in later.problems] == [("layout", "curves.anim")]
+    assert "cannot read curves.anim" in later.problems[0].message

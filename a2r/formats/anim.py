@@ -22,7 +22,6 @@ import json
 import math
 import re
 from dataclasses import dataclass
-from itertools import repeat
 from pathlib import Path
 from typing import NamedTuple
 
@@ -228,7 +227,7 @@ def _anim_data(cur: _Cursor, line: int, fps: float, angle_unit: str) -> tuple[Cu
     pre = post = Infinity.CONSTANT
     time_scale = 1.0
     units: dict[str, str] = {}
-    keys: tuple[Key, ...] | None = None
+    keys: tuple[Key, ...] | dict | None = None  # Key objects, or the columns of plain keys
     while (item := cur.next()) is not None and item.kind != "}":
         if item.kind != "stmt" or keys is not None or item.words[0] == "anim":
             raise ParseError(path, item.line, f"expected '}}' to close the animData block of line {line}, found {_show(item)}")
@@ -260,15 +259,19 @@ def _anim_data(cur: _Cursor, line: int, fps: float, angle_unit: str) -> tuple[Cu
             units[word] = value
     if item is None:
         raise ParseError(path, line, "animData block is not closed: expected '}' before the end of the file")
+    settings = {"weighted": weighted, "pre_infinity": pre, "post_infinity": post, "kind": kind}
     try:
-        curve = Curve(keys=keys or (), weighted=weighted, pre_infinity=pre, post_infinity=post, kind=kind)
+        curve = Curve.from_columns(**keys, **settings) if isinstance(keys, dict) else Curve(keys or (), **settings)
     except ValueError as exc:
         raise ParseError(path, line, f"bad curve: {exc}") from None
     return curve, units
 
 
-def _keys(cur: _Cursor, line: int, fps: float, time_scale: float, angle_unit: str, weighted: bool) -> tuple[Key, ...]:
-    """The key lines of a ``keys { ... }`` block (its brace already read), in strictly increasing time."""
+def _keys(cur: _Cursor, line: int, fps: float, time_scale: float, angle_unit: str, weighted: bool) -> tuple[Key, ...] | dict:
+    """The key lines of a ``keys { ... }`` block (its brace already read), in strictly increasing time.
+
+    Plain keys come as the columns ``Curve.from_columns`` takes; any others as Key objects.
+    """
     fast = _plain_keys(cur, time_scale)
     if fast is not None:
         return fast
@@ -286,8 +289,8 @@ def _keys(cur: _Cursor, line: int, fps: float, time_scale: float, angle_unit: st
     return tuple(keys)
 
 
-def _plain_keys(cur: _Cursor, time_scale: float) -> tuple[Key, ...] | None:
-    """The whole keys block at once when every key is plain (7 fields, no fixed side); else None.
+def _plain_keys(cur: _Cursor, time_scale: float) -> dict | None:
+    """The columns of the whole keys block at once when every key is plain (7 fields, no fixed side); else None.
 
     Most exported curves have no fixed tangent, and parsing them line by line dominated ingest.
     Anything unusual (a fixed side, a bad token, unordered times) returns None, and the careful
@@ -317,7 +320,7 @@ def _plain_keys(cur: _Cursor, time_scale: float) -> tuple[Key, ...] | None:
     if not (np.isfinite(times).all() and np.isfinite(values).all() and (np.diff(times) > 0).all()):
         return None
     cur.pos += 2  # the rows and the '}' that follows them
-    return tuple(map(Key, times.tolist(), values, in_types, out_types, repeat(None), repeat(None), *locks))
+    return dict(zip(("tan_locked", "weight_locked", "breakdown"), locks), times=times, values=values, in_types=in_types, out_types=out_types)
 
 
 def _key(path: Path, item: _Item, fps: float, time_scale: float, angle_unit: str, weighted: bool) -> Key:
