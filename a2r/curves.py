@@ -279,11 +279,10 @@ def _fixed_slope(vector: tuple[float, float] | None) -> float:
     return vector[1] / vector[0]
 
 
-def _plateau_flat(t: np.ndarray, v: np.ndarray, outside: bool) -> np.ndarray:
-    """Where a plateau side becomes flat (interior keys only; ends are always flat)."""
-    n = len(t)
-    flat = np.ones(n, dtype=bool)
-    if n < 3:
+def _plateau_flat(t: np.ndarray, v: np.ndarray, ends: np.ndarray, outside: bool) -> np.ndarray:
+    """Where a plateau side becomes flat: at ``ends`` (first and last keys) always, elsewhere by its neighbours."""
+    flat = np.ones(len(t), dtype=bool)
+    if len(t) < 3:
         return flat
     tp, tk, tn = t[:-2], t[1:-1], t[2:]
     py, ny = v[:-2] - v[1:-1], v[2:] - v[1:-1]
@@ -298,26 +297,33 @@ def _plateau_flat(t: np.ndarray, v: np.ndarray, outside: bool) -> np.ndarray:
             cp = (ny - py) * (tn - tk) / (3.0 * (tn - tp))
             gentler = (-py / ny) < ((tk - tp) / (tn - tk))
             limit = np.where(gentler, -py * (tn - tk) / (tk - tp), ny)
-    extremum = py * ny >= 0.0
-    passes = ((limit >= 0.0) & (cp > limit)) | ((limit <= 0.0) & (cp < limit))
+        extremum = py * ny >= 0.0
+        passes = ((limit >= 0.0) & (cp > limit)) | ((limit <= 0.0) & (cp < limit))
     flat[1:-1] = extremum | passes
-    return flat
+    return flat | ends
 
 
-def _auto_slopes(t: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Maya's auto tangent: spline slope limited to 3x the adjacent secants, 0 at ends and extrema."""
-    n = len(t)
-    out = np.zeros(n)
-    if n < 3:
+def _auto_slopes(t: np.ndarray, v: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Maya's auto tangent: spline slope limited to 3x the adjacent secants, 0 at ``ends`` and extrema."""
+    out = np.zeros(len(t))
+    if len(t) < 3:
         return out
-    target = (v[2:] - v[:-2]) / (t[2:] - t[:-2])
-    prev3 = 3.0 * (v[1:-1] - v[:-2]) / (t[1:-1] - t[:-2])
-    next3 = 3.0 * (v[2:] - v[1:-1]) / (t[2:] - t[1:-1])
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # across two curves' keys: masked below
+        target = (v[2:] - v[:-2]) / (t[2:] - t[:-2])
+        prev3 = 3.0 * (v[1:-1] - v[:-2]) / (t[1:-1] - t[:-2])
+        next3 = 3.0 * (v[2:] - v[1:-1]) / (t[2:] - t[1:-1])
     opposite = (_sign_no_zero(prev3) != _sign_no_zero(next3)) | (_sign_no_zero(target) != _sign_no_zero(next3))
     rising = np.minimum(np.minimum(target, next3), prev3)
     falling = np.maximum(np.maximum(target, next3), prev3)
     out[1:-1] = np.where(opposite, 0.0, np.where(next3 >= 0, rising, falling))
-    return out
+    return np.where(ends, 0.0, out)
+
+
+def _neighbours(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each element's previous and next element (NaN past the ends)."""
+    before, after = np.full(len(x), np.nan), np.full(len(x), np.nan)
+    before[1:], after[:-1] = x[:-1], x[1:]
+    return before, after
 
 
 def resolve_tangents(curve: Curve) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -327,34 +333,45 @@ def resolve_tangents(curve: Curve) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     side gets the length of its span, which puts the Bezier control point at a third of the span
     (the Hermite-equivalent default).
     """
-    t, v = curve.times, curve.values
-    n = len(t)
-    if n == 0:
-        empty = np.zeros(0)
-        return empty, empty, empty, empty
-    if n == 1:
-        span_prev = span_next = np.ones(1)
-        secant_prev = secant_next = spline = np.zeros(1)
-    else:
-        gaps = np.diff(t)
-        secants = np.diff(v) / gaps
-        span_prev = np.concatenate([[gaps[0]], gaps])
-        span_next = np.concatenate([gaps, [gaps[-1]]])
-        secant_prev = np.concatenate([[0.0], secants])
-        secant_next = np.concatenate([secants, [0.0]])
-        spline = np.empty(n)
-        spline[0], spline[-1] = secants[0], secants[-1]
-        spline[1:-1] = (v[2:] - v[:-2]) / (t[2:] - t[:-2])
+    return resolve_many([curve])[0]
+
+
+def resolve_many(curves: Sequence[Curve]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """``resolve_tangents`` of each curve, computed in one pass over all their keys laid end to end.
+
+    Every rule looks at a key's neighbours; a curve's first and last keys take the end rules, so
+    no key ever looks into the next curve (those values are computed and thrown away).
+    """
+    sizes = [c.n_keys for c in curves]
+    if not sum(sizes):
+        return [tuple(np.zeros(0) for _ in range(4)) for _ in curves]
+    t = np.concatenate([c.times for c in curves])
+    v = np.concatenate([c.values for c in curves])
+    starts = np.cumsum([0] + sizes[:-1])
+    first = np.zeros(len(t), dtype=bool)
+    last = np.zeros(len(t), dtype=bool)
+    first[starts[np.array(sizes) > 0]] = True
+    last[(starts + sizes - 1)[np.array(sizes) > 0]] = True
+    ends = first | last
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # across two curves' keys: masked below
+        gap_before, gap_after = _neighbours(t)
+        gap_before, gap_after = t - gap_before, gap_after - t
+        v_before, v_after = _neighbours(v)
+        secant_before, secant_after = (v - v_before) / gap_before, (v_after - v) / gap_after
+        inner_spline = (v_after - v_before) / (gap_after + gap_before)
+    # A lone key has spans of 1 and no slope; an end key's span and spline come from its one neighbour.
+    span_prev = np.where(first, np.where(last, 1.0, gap_after), gap_before)
+    span_next = np.where(last, np.where(first, 1.0, gap_before), gap_after)
+    secant_prev = np.where(first, 0.0, secant_before)
+    secant_next = np.where(last, 0.0, secant_after)
+    spline = np.where(first, np.where(last, 0.0, secant_after), np.where(last, secant_before, inner_spline))
 
     @cache
     def clamped() -> np.ndarray:
-        close = np.abs(np.diff(v)) <= CLAMPED_TOLERANCE
-        near = np.zeros(n, dtype=bool)
-        near[1:] |= close
-        near[:-1] |= close
+        near = (~first & (np.abs(v - v_before) <= CLAMPED_TOLERANCE)) | (~last & (np.abs(v_after - v) <= CLAMPED_TOLERANCE))
         return np.where(near, 0.0, spline)
 
-    auto = cache(lambda: _auto_slopes(t, v))  # like clamped, the same on both sides: computed once
+    auto = cache(lambda: _auto_slopes(t, v, ends))  # like clamped, the same on both sides: computed once
 
     def side(codes: np.ndarray, secant: np.ndarray, outside: bool, vectors: list[tuple[float, float] | None]) -> tuple[np.ndarray, np.ndarray]:
         # Each key takes its own type's slope; only the types present are computed.
@@ -365,12 +382,12 @@ def resolve_tangents(curve: Curve) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
             Tangent.STEPNEXT: lambda: 0.0,
             Tangent.SPLINE: lambda: spline,
             Tangent.CLAMPED: clamped,
-            Tangent.PLATEAU: lambda: np.where(_plateau_flat(t, v, outside), 0.0, spline),
+            Tangent.PLATEAU: lambda: np.where(_plateau_flat(t, v, ends, outside), 0.0, spline),
             Tangent.AUTO: auto,
             Tangent.SLOW: lambda: 0.5 * spline,
             Tangent.FAST: lambda: 2.0 * spline,
         }
-        slope = np.zeros(n)
+        slope = np.zeros(len(t))
         length = (span_next if outside else span_prev).copy()
         for code in np.unique(codes).tolist():
             at = codes == code
@@ -385,13 +402,16 @@ def resolve_tangents(curve: Curve) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
                 slope[at] = row[at] if isinstance(row, np.ndarray) else row
         return slope, length
 
-    in_codes, out_codes = curve._codes
     fixed = _TYPE_CODE[Tangent.FIXED]
-    in_vectors = curve._fixed_vectors(outside=False) if (in_codes == fixed).any() else []
-    out_vectors = curve._fixed_vectors(outside=True) if (out_codes == fixed).any() else []
-    in_slope, in_len = side(in_codes, secant_prev, False, in_vectors)
-    out_slope, out_len = side(out_codes, secant_next, True, out_vectors)
-    return in_slope, out_slope, in_len, out_len
+    sides = []
+    for code_side, secant, outside in ((0, secant_prev, False), (1, secant_next, True)):
+        codes = np.concatenate([c._codes[code_side] for c in curves])
+        any_fixed = (codes == fixed).any()
+        vectors = [vector for c in curves for vector in (c._fixed_vectors(outside) if (c._codes[code_side] == fixed).any() else [None] * c.n_keys)] if any_fixed else []
+        sides.append(side(codes, secant, outside, vectors))
+    (in_slope, in_len), (out_slope, out_len) = sides
+    cuts = starts[1:]
+    return list(zip(*(np.split(x, cuts) for x in (in_slope, out_slope, in_len, out_len))))
 
 
 # --- evaluation ---------------------------------------------------------------------------------
@@ -514,6 +534,9 @@ def sample_many(curves: Sequence[Curve], times: np.ndarray | list[float]) -> np.
     idx = np.stack([_span_index(c, row) for c, row in zip(batch, inner)]) + offsets[:, None]  # (C, T) into the joined keys
     kt = np.concatenate([c.times for c in batch])
     kv = np.concatenate([c.values for c in batch])
+    unresolved = [c for c in batch if c._resolved is None]
+    for curve, resolved in zip(unresolved, resolve_many(unresolved)):
+        object.__setattr__(curve, "_resolved", resolved)
     tangents = tuple(np.concatenate(side) for side in zip(*(c.tangents() for c in batch)))
     # Each curve's span kinds, padded at its last key (never a span start) so they index like its keys.
     span_kinds = np.concatenate([np.append(c._span_kinds(), _SPAN_CURVED) for c in batch])

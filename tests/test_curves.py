@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from a2r.curves import CLAMPED_TOLERANCE, Curve, CurveKind, Infinity, Key, Tangent, sample_many
+from a2r.curves import CLAMPED_TOLERANCE, Curve, CurveKind, Infinity, Key, Tangent, resolve_many, resolve_tangents, sample_many
 
 T = Tangent
 
@@ -343,5 +343,13 @@ def test_sampling_many_curves_together_is_sampling_each(drawn):
     # Weighted, cycling, single-key and empty curves beside plain ones: every row as Curve.sample gives it.
     batch = [c.replace(pre_infinity=pre, post_infinity=post) for c, pre, post in drawn]
     t = np.linspace(-10, 120, 131)
-    expected = np.stack([c.sample(t) for c in batch])
-    np.testing.assert_array_equal(sample_many(batch, t), expected)
+    together = sample_many(batch, t)  # first, so the batch resolves the tangents too
+    np.testing.assert_array_equal(together, np.stack([c.replace().sample(t) for c in batch]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(curves(min_keys=0), min_size=1, max_size=6))
+def test_resolving_many_curves_together_is_resolving_each(batch):
+    for together, curve in zip(resolve_many(batch), batch):
+        for a, b in zip(together, resolve_tangents(curve)):
+            np.testing.assert_array_equal(a, b)
