@@ -9,7 +9,9 @@ tangents, real WAV audio) of at least 200,000 controller-frames, then measures i
   cores give together without Prefect;
 - the real Prefect flow end to end on the same delivery, four times: the first run also starts
   the extraction processes, the figure is the median of the other three (the ephemeral server's
-  start is excluded).
+  start is excluded); then the same on a delivery four times larger (``flow_large``);
+- Prefect's own cost per flow run, the baseline of those figures: a flow that does nothing, run
+  on the same server (``prefect_empty_flow_seconds``).
 
 Run: ``python bench/ingest.py [--shots 16] [--frames 500] [--workdir DIR]``.
 """
@@ -132,19 +134,15 @@ def processes(root: Path) -> dict:
 def flow_run(root: Path, runs: int = 4) -> dict:
     """The real Prefect flow, run several times: the first also starts what a process starts once
     (Prefect's first flow run, the extraction processes); the median of the others is the figure
-    (Prefect's SQLite server now and then retries a locked write for about 2 s). The ephemeral
-    server's start is excluded."""
-    from prefect.testing.utilities import prefect_test_harness
-
+    (Prefect's SQLite server now and then retries a locked write for about 2 s)."""
     from flows.ingest import run_ingest
 
     seconds = []
-    with prefect_test_harness(server_startup_timeout=120):
-        for _ in range(runs):
-            shutil.rmtree(root / "data" / "tables", ignore_errors=True)
-            started = time.perf_counter()
-            [summary] = run_ingest(root, "mira", record_versions=False)
-            seconds.append(time.perf_counter() - started)
+    for _ in range(runs):
+        shutil.rmtree(root / "data" / "tables", ignore_errors=True)
+        started = time.perf_counter()
+        [summary] = run_ingest(root, "mira", record_versions=False)
+        seconds.append(time.perf_counter() - started)
     return {
         "processes": IngestConfig().worker_processes(),
         "controller_frames": summary.controller_frames,
@@ -153,6 +151,22 @@ def flow_run(root: Path, runs: int = 4) -> dict:
         "seconds": float(np.median(seconds[1:])),
         "controller_frames_per_second": summary.controller_frames / float(np.median(seconds[1:])),
     }
+
+
+def empty_flow_seconds(runs: int = 7) -> float:
+    """Median run time of a Prefect flow that does nothing: what any flow run costs on this server."""
+    from prefect import flow
+
+    @flow(name="empty")
+    def empty() -> None:
+        return None
+
+    seconds = []
+    for _ in range(runs):
+        started = time.perf_counter()
+        empty()
+        seconds.append(time.perf_counter() - started)
+    return float(np.median(seconds[1:]))
 
 
 def main() -> int:
@@ -174,9 +188,16 @@ def main() -> int:
         "delivery_build_seconds": built,
         "pipeline": pure,
         "pipeline_processes": processes(root),
-        "flow": flow_run(root),
-        "goal_controller_frames_per_second": 500_000,
     }
+    from prefect.testing.utilities import prefect_test_harness
+
+    large = root / "large"
+    make_delivery(large, 4 * args.shots, args.frames)
+    with prefect_test_harness(server_startup_timeout=120):  # the ephemeral server's start is excluded
+        report["flow"] = flow_run(root)
+        report["flow_large"] = {"shots": 4 * args.shots, **flow_run(large)}
+        report["prefect_empty_flow_seconds"] = empty_flow_seconds()
+    report["goal_controller_frames_per_second"] = 500_000
     json.dump(report, sys.stdout, indent=1)
     sys.stdout.write("\n")
     if args.workdir is None:
