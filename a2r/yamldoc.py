@@ -65,12 +65,15 @@ class StrictModel(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True, use_attribute_docstrings=True)
 
 
+_Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's, where PyYAML was built with it: ~5x faster
+
+
 def parse_yaml(path: Path, text: str, expected: str) -> tuple[object, dict[Loc, int]]:
     """The document's data and the 1-based line of every key path; syntax errors and duplicate keys raise.
 
     ``expected`` says what an empty file should have held.
     """
-    loader = yaml.SafeLoader(text)
+    loader = _Loader(text)
     try:
         node = loader.get_single_node()
         if node is None:
@@ -90,7 +93,7 @@ def parse_yaml(path: Path, text: str, expected: str) -> tuple[object, dict[Loc, 
     return data, lines
 
 
-def _index(path: Path, loader: yaml.SafeLoader, node: yaml.Node, loc: Loc, lines: dict[Loc, int]) -> None:
+def _index(path: Path, loader: yaml.BaseLoader, node: yaml.Node, loc: Loc, lines: dict[Loc, int]) -> None:
     """Record the line of each mapping key and sequence item below ``node``; reject duplicate keys."""
     if isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
