@@ -27,8 +27,8 @@ How each tangent type resolves to a slope (per frame, at key ``i`` with neighbou
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from enum import StrEnum
 from functools import cache
 from itertools import repeat
@@ -142,7 +142,11 @@ class Curve:
         curve._set(None, columns, np.array(times, dtype=float), np.array(values, dtype=float), codes, weighted, pre_infinity, post_infinity, kind)
         return curve
 
-    def _set(self, keys, columns, times, values, codes, weighted, pre_infinity, post_infinity, kind) -> None:
+    def _set(
+        self, keys: tuple[Key, ...] | None, columns: tuple | None, times: np.ndarray, values: np.ndarray, codes: tuple[np.ndarray, np.ndarray],
+        weighted: bool, pre_infinity: Infinity, post_infinity: Infinity, kind: CurveKind,
+    ) -> None:
+        """Check and store the columns (every constructor ends here); ``keys`` or ``columns`` make the Keys."""
         finite = np.isfinite(times) & np.isfinite(values)
         if not finite.all():
             i = int(np.argmin(finite))
@@ -348,17 +352,18 @@ def resolve_many(curves: Sequence[Curve]) -> list[tuple[np.ndarray, np.ndarray, 
     t = np.concatenate([c.times for c in curves])
     v = np.concatenate([c.values for c in curves])
     starts = np.cumsum([0] + sizes[:-1])
+    nonempty = np.array(sizes) > 0
     first = np.zeros(len(t), dtype=bool)
     last = np.zeros(len(t), dtype=bool)
-    first[starts[np.array(sizes) > 0]] = True
-    last[(starts + sizes - 1)[np.array(sizes) > 0]] = True
+    first[starts[nonempty]] = True
+    last[(starts + sizes - 1)[nonempty]] = True
     ends = first | last
+    t_before, t_after = _neighbours(t)
+    v_before, v_after = _neighbours(v)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # across two curves' keys: masked below
-        gap_before, gap_after = _neighbours(t)
-        gap_before, gap_after = t - gap_before, gap_after - t
-        v_before, v_after = _neighbours(v)
+        gap_before, gap_after = t - t_before, t_after - t
         secant_before, secant_after = (v - v_before) / gap_before, (v_after - v) / gap_after
-        inner_spline = (v_after - v_before) / (gap_after + gap_before)
+        inner_spline = (v_after - v_before) / (t_after - t_before)
     # A lone key has spans of 1 and no slope; an end key's span and spline come from its one neighbour.
     span_prev = np.where(first, np.where(last, 1.0, gap_after), gap_before)
     span_next = np.where(last, np.where(first, 1.0, gap_before), gap_after)
@@ -403,12 +408,16 @@ def resolve_many(curves: Sequence[Curve]) -> list[tuple[np.ndarray, np.ndarray, 
         return slope, length
 
     fixed = _TYPE_CODE[Tangent.FIXED]
+
+    def vectors(curve: Curve, outside: bool) -> list[tuple[float, float] | None]:
+        has_fixed = (curve._codes[outside] == fixed).any()  # a curve without makes no Key objects
+        return curve._fixed_vectors(outside) if has_fixed else [None] * curve.n_keys
+
     sides = []
-    for code_side, secant, outside in ((0, secant_prev, False), (1, secant_next, True)):
-        codes = np.concatenate([c._codes[code_side] for c in curves])
-        any_fixed = (codes == fixed).any()
-        vectors = [vector for c in curves for vector in (c._fixed_vectors(outside) if (c._codes[code_side] == fixed).any() else [None] * c.n_keys)] if any_fixed else []
-        sides.append(side(codes, secant, outside, vectors))
+    for secant, outside in ((secant_prev, False), (secant_next, True)):
+        codes = np.concatenate([c._codes[outside] for c in curves])  # _codes: (in, out)
+        stored = [vector for c in curves for vector in vectors(c, outside)] if (codes == fixed).any() else []
+        sides.append(side(codes, secant, outside, stored))
     (in_slope, in_len), (out_slope, out_len) = sides
     cuts = starts[1:]
     return list(zip(*(np.split(x, cuts) for x in (in_slope, out_slope, in_len, out_len))))
