@@ -162,6 +162,15 @@ def store_outcome(paths: ProjectPaths, character: str, outcome: ShotOutcome) -> 
         part.with_suffix(".json").unlink(missing_ok=True)
 
 
+def store_crash(paths: ProjectPaths, character: str, delivery: Delivery) -> ShotOutcome:
+    """Quarantine a shot whose extraction killed the process doing it (the flow found it out)."""
+    message = ("extracting this shot killed the process doing it, alone and beside others (a crash in a decoder, "
+               "or the machine out of memory); the other shots were ingested")
+    outcome = ShotOutcome(delivery.hashed(), problems=(Problem("crash", message),))
+    store_outcome(paths, character, outcome)
+    return outcome
+
+
 def extract_and_store(paths: ProjectPaths, delivery: Delivery, character: Character, config: IngestConfig) -> ShotOutcome:
     """Extract one shot and keep its outcome; each shot writes files of its own, so any process may."""
     outcome = extract_shot(delivery, character, config)

@@ -35,6 +35,7 @@ from a2r.ingest import (
     forget_shot,
     plan_ingest,
     rebuild_tables,
+    store_crash,
     summary_from_report,
 )
 from a2r.progress import progress_bar
@@ -52,24 +53,28 @@ _pools_lock = threading.Lock()
 def extraction_pool(processes: int, broken: ProcessPoolExecutor | None = None) -> ProcessPoolExecutor:
     """Worker processes for extraction, started once and kept for later flow runs of this process.
 
-    They fork from a server process that imported the pipeline and nothing else ("forkserver"):
-    the flow's process runs Prefect's threads, which a plain fork would copy mid-flight. Pass the
-    pool that broke (a worker was killed) to get a new one; tasks that saw it break share it.
+    Pass the pool that broke (a worker was killed) to get a new one; tasks that saw it break share it.
     """
     with _pools_lock:
         pool = _pools.get(processes)
         if pool is None or pool is broken:
             if pool is not None:
                 pool.shutdown(wait=False, cancel_futures=True)
-            if "forkserver" in multiprocessing.get_all_start_methods():
-                context = multiprocessing.get_context("forkserver")
-                context.set_forkserver_preload(["a2r.ingest"])
-            else:  # Windows: each worker starts afresh
-                context = multiprocessing.get_context("spawn")
-            pool = _pools[processes] = ProcessPoolExecutor(processes, mp_context=context, initializer=keep_freed_memory)
+            pool = _pools[processes] = _new_pool(processes)
             for started in [pool.submit(os.getpid) for _ in range(processes)]:  # start them now, not mid-shot
                 started.result()
         return pool
+
+
+def _new_pool(processes: int) -> ProcessPoolExecutor:
+    """Processes forked from a server that imported the pipeline and nothing else ("forkserver"):
+    the flow's process runs Prefect's threads, which a plain fork would copy mid-flight."""
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(["a2r.ingest"])
+    else:  # Windows: each worker starts afresh
+        context = multiprocessing.get_context("spawn")
+    return ProcessPoolExecutor(processes, mp_context=context, initializer=keep_freed_memory)
 
 
 def shot_batches(deliveries: list[Delivery], most: int, parallel: int) -> list[list[Delivery]]:
@@ -86,30 +91,50 @@ def shot_batches(deliveries: list[Delivery], most: int, parallel: int) -> list[l
 def extract(paths: ProjectPaths, batch: list[Delivery], character: Character, config: IngestConfig, processes: int, done: Callable[[], None]) -> list[ShotOutcome]:
     """Extract a few shots and store their outcomes, on the worker processes when ``processes`` > 0.
 
-    ``done`` is called as each shot finishes (the progress bar). A worker that dies (killed, out
-    of memory) is replaced once and its unfinished shots run again.
+    ``done`` is called as each shot finishes (the progress bar).
     """
     work = partial(extract_and_store, paths, character=character, config=config)
+    if processes:
+        return extract_on_processes(processes, work, batch, done, partial(store_crash, paths, character.character))
+    outcomes = []
+    for delivery in batch:
+        outcomes.append(work(delivery))
+        done()
+    return outcomes
+
+
+def extract_on_processes(
+    processes: int, work: Callable[[Delivery], ShotOutcome], batch: list[Delivery], done: Callable[[], None], crashed: Callable[[Delivery], ShotOutcome]
+) -> list[ShotOutcome]:
+    """``work`` on each shot of ``batch``, spread over the shared worker processes.
+
+    A worker that dies (killed, out of memory, or a shot that crashes a decoder) breaks every shot
+    in flight, and which one killed it can't be told: the unfinished shots then run again, each
+    alone in a process of its own, and a shot whose process dies there too is given to ``crashed``
+    (which quarantines it) while the others are ingested.
+    """
     outcomes: dict[int, ShotOutcome] = {}
-    if not processes:
-        for i, delivery in enumerate(batch):
-            outcomes[i] = work(delivery)
+    pool = extraction_pool(processes)
+    try:
+        futures = {pool.submit(work, d): i for i, d in enumerate(batch)}
+        for future in as_completed(futures):
+            outcomes[futures[future]] = future.result()
             done()
-    else:
-        pool = extraction_pool(processes)
-        try:
-            _run_on(pool, work, batch, outcomes, done)
-        except BrokenProcessPool:  # once more, the shots not finished, on new processes
-            _run_on(extraction_pool(processes, broken=pool), work, batch, outcomes, done)
+    except BrokenProcessPool:
+        extraction_pool(processes, broken=pool)  # a working pool again for the other tasks and later runs
+        for i, delivery in enumerate(batch):
+            if i not in outcomes:
+                outcomes[i] = _alone(work, delivery, crashed)
+                done()
     return [outcomes[i] for i in range(len(batch))]
 
 
-def _run_on(pool: ProcessPoolExecutor, work: Callable[[Delivery], ShotOutcome], batch: list[Delivery], outcomes: dict[int, ShotOutcome], done: Callable[[], None]) -> None:
-    """The shots of ``batch`` not yet in ``outcomes``, one by one, so the pool spreads them over its workers."""
-    futures = {pool.submit(work, d): i for i, d in enumerate(batch) if i not in outcomes}
-    for future in as_completed(futures):
-        outcomes[futures[future]] = future.result()
-        done()
+def _alone(work: Callable[[Delivery], ShotOutcome], delivery: Delivery, crashed: Callable[[Delivery], ShotOutcome]) -> ShotOutcome:
+    with _new_pool(1) as pool:
+        try:
+            return pool.submit(work, delivery).result()
+        except BrokenProcessPool:
+            return crashed(delivery)
 
 
 @task(name="rebuild-tables", cache_policy=NO_CACHE)

@@ -3,7 +3,9 @@ real WAV audio, a shot.yaml, for a tiny rig."""
 
 from __future__ import annotations
 
+import os
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -108,3 +110,13 @@ def dvc_project(root: Path) -> Path:
     run("git", "init", "-q", cwd=root)
     run(sys.executable, "-m", "dvc", "init", "-q", cwd=root)
     return root
+
+
+def extract_or_die(paths, delivery, character, config, doomed: str):
+    """``extract_and_store``, except that the process doing it dies on the shot ``doomed``, as one
+    whose decoder crashes would (module level, so worker processes can unpickle it)."""
+    from a2r.ingest import extract_and_store
+
+    if delivery.shot_id == doomed:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return extract_and_store(paths, delivery, character, config)

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
 import sys
 from contextlib import chdir
 from datetime import datetime, timezone
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -15,9 +17,11 @@ import pandas as pd
 import pytest
 import yaml
 
+from a2r.config import IngestConfig
 from a2r.formats import read_curves
-from a2r.ingest import ProjectPaths
-from tests.deliveries import KEYED, dvc_project, run, write_shot
+from a2r.ingest import ProjectPaths, plan_ingest, store_crash
+from a2r.rig import load_character
+from tests.deliveries import KEYED, dvc_project, extract_or_die, run, write_shot
 
 pytestmark = pytest.mark.integration
 
@@ -165,6 +169,21 @@ def test_a_killed_worker_process_is_replaced_and_the_ingest_completes(project, p
     [summary] = ingest(root=str(project), record_versions=False)
     assert summary.accepted == ["sh010", "sh020", "sh030"] and summary.quarantined == {}
     assert extraction_pool(2) is not pool
+
+
+def test_a_shot_that_kills_its_process_is_quarantined_and_the_others_are_ingested(project):
+    from flows.ingest import extract_on_processes
+
+    paths = ProjectPaths.at(project)
+    character = load_character(paths.registry / "toy.yaml")
+    work = partial(extract_or_die, paths, character=character, config=IngestConfig(), doomed="sh020")
+    finished = []
+    outcomes = extract_on_processes(2, work, plan_ingest(paths, "toy").extract, lambda: finished.append(1), partial(store_crash, paths, "toy"))
+    assert [(o.delivery.shot_id, o.accepted) for o in outcomes] == [("sh010", True), ("sh020", False), ("sh030", True)]
+    assert len(finished) == 3
+    report = json.loads(paths.quarantine_report("toy", "sh020").read_text())
+    assert [p["check"] for p in report["problems"]] == ["crash"] and len(report["content_sha256"]) == 64
+    assert paths.part("toy", "sh010").is_file() and paths.part("toy", "sh030").is_file()
 
 
 def test_shot_batches_cap_their_size_and_give_every_process_work():
