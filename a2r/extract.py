@@ -20,7 +20,7 @@ from a2r.formats import ParseError, read_curves
 from a2r.problems import Problem
 from a2r.rig import Character
 from a2r.shots import Delivery, ShotSpec, ShotSpecError, load_shot_spec
-from a2r.tables import ControllerFrames, emotion_columns, validation_problems
+from a2r.tables import ControllerFrames, ShotRows, emotion_columns, validation_problems
 
 KEY_TIME_TOLERANCE = 1e-6  # a key this close to a whole frame is a key on that frame
 
@@ -30,14 +30,19 @@ class ShotOutcome:
     """The result of extracting one shot: its table rows, or the problems that reject it."""
 
     delivery: Delivery
-    frames: pd.DataFrame | None = None
+    rows: ShotRows | None = None
     shot: dict | None = None
     problems: tuple[Problem, ...] = ()
     notes: tuple[str, ...] = field(default=())
 
     @property
+    def frames(self) -> pd.DataFrame | None:
+        """The shot's rows of the long table (None when rejected)."""
+        return self.rows.frames if self.rows is not None else None
+
+    @property
     def accepted(self) -> bool:
-        return not self.problems and self.frames is not None
+        return not self.problems and self.rows is not None
 
 
 def face_controllers(character: Character) -> list[str]:
@@ -200,4 +205,4 @@ def extract_shot(delivery: Delivery, character: Character, config: IngestConfig)
         "n_keys": int(frames["is_key"].sum()),
         "content_sha256": delivery.content_sha256,
     }
-    return ShotOutcome(delivery, frames=frames, shot=shot, notes=tuple(notes))
+    return ShotOutcome(delivery, rows=ShotRows.of(frames), shot=shot, notes=tuple(notes))

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator, Mapping
-from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +29,7 @@ from a2r.extract import ShotOutcome, extract_shot, face_controllers
 from a2r.problems import Problem
 from a2r.rig import Character
 from a2r.shots import Delivery, discover, report_name
-from a2r.tables import Shots, emotion_columns, table_digest, validation_problems, write_parquet
+from a2r.tables import Shots, ShotRows, emotion_columns, table_digest, validation_problems, write_parquet
 
 
 class IngestBusy(RuntimeError):
@@ -185,14 +184,14 @@ def forget_shot(paths: ProjectPaths, character: str, shot_id: str) -> None:
         path.unlink(missing_ok=True)
 
 
-def unkeyed_controllers(frames: pd.DataFrame) -> dict[str, str]:
+def unkeyed_controllers(stats: list[pd.DataFrame]) -> dict[str, str]:
     """Controllers to drop, with why: never keyed in any shot, or never changing value.
 
-    The paper drops them so the nets do not learn to predict a constant.
+    ``stats`` are the shots' ``ShotRows.stats``. The paper drops these controllers so the nets do
+    not learn to predict a constant.
     """
-    grouped = frames.groupby("controller", sort=False)
-    keyed = grouped["is_key"].any()
-    low, high = grouped["value"].min(), grouped["value"].max()
+    grouped = pd.concat(stats).groupby(level=0, sort=False)
+    keyed, low, high = grouped["keyed"].any(), grouped["low"].min(), grouped["high"].max()
     dropped = {}
     for name in keyed.index:
         if not keyed[name]:
@@ -236,7 +235,7 @@ class IngestSummary:
         return sorted(set(self.extracted) & set(self.accepted)) + self.removed
 
 
-def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSummary, fresh: Mapping[str, pd.DataFrame] | None = None) -> IngestSummary:
+def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSummary, fresh: Mapping[str, ShotRows] | None = None) -> IngestSummary:
     """Concatenate every accepted shot's rows into the character's tables and write them atomically.
 
     ``fresh`` holds the rows of shots this run stored, by shot id: used as they are, not read back.
@@ -256,26 +255,26 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
         raise RuntimeError(f"per-shot table of {name!r} fails validation: {'; '.join(map(str, problems[:5]))}")
 
     fresh = fresh or {}
-    parts = [fresh[r["shot"]] if r["shot"] in fresh else pd.read_parquet(paths.part(name, r["shot"])) for r in records]
-    frames = pd.concat(parts, ignore_index=True) if parts else _empty_frames()
-    summary.dropped = unkeyed_controllers(frames) if len(frames) else {c: "no accepted shot" for c in face_controllers(character)}
+    parts = [fresh[r["shot"]] if r["shot"] in fresh else ShotRows.of(pd.read_parquet(paths.part(name, r["shot"]))) for r in records]
+    frames = pd.concat([p.frames for p in parts], ignore_index=True) if parts else _empty_frames()
+    hashes = np.concatenate([p.row_hashes for p in parts]) if parts else np.zeros(0, dtype=np.uint64)
+    summary.dropped = unkeyed_controllers([p.stats for p in parts]) if parts else {c: "no accepted shot" for c in face_controllers(character)}
     if summary.dropped:
-        frames = frames[~frames["controller"].isin(list(summary.dropped))].reset_index(drop=True)
+        kept = ~frames["controller"].isin(list(summary.dropped)).to_numpy()
+        frames, hashes = frames[kept].reset_index(drop=True), hashes[kept]
     summary.frames = int(shots["n_frames"].sum())
     summary.controller_frames = len(frames)
 
     (paths.quarantine / name).mkdir(parents=True, exist_ok=True)  # a DVC output even when empty
-    with ThreadPoolExecutor(max_workers=1) as pool:  # hashing and Parquet writing both release the GIL
-        digest = pool.submit(table_digest, frames, shots)
-        write_parquet(frames, paths.frames_table(name))
-        write_parquet(shots, paths.shots_table(name))
-        summary.table_digest = digest.result()
+    summary.table_digest = table_digest(hashes, frames.columns, shots)
+    write_parquet(frames, paths.frames_table(name))
+    write_parquet(shots, paths.shots_table(name))
     report = {
         "character": name,
         "accepted": summary.accepted,
         "quarantined": sorted(p.stem for p in (paths.quarantine / name).glob("*.json")),
         "dropped_controllers": summary.dropped,
-        "controllers": sorted(frames["controller"].unique().tolist()),
+        "controllers": sorted({c for p in parts for c in p.stats.index} - set(summary.dropped)),
         "frames": summary.frames,
         "controller_frames": summary.controller_frames,
         "table_digest": summary.table_digest,

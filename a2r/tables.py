@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -179,12 +180,40 @@ def write_parquet(frame: pd.DataFrame, path: Path) -> None:
         pq.write_table(table, tmp, compression="zstd", use_dictionary=text)
 
 
-def table_digest(frames: pd.DataFrame, shots: pd.DataFrame) -> str:
-    """A content digest of a character's tables, stable across runs (what models are tagged with)."""
+@dataclass(frozen=True)
+class ShotRows:
+    """One shot's rows of the long table, with what rebuilding the character's tables needs of
+    them, worked out where the rows were made (on the extraction processes, in parallel)."""
+
+    frames: pd.DataFrame
+    row_hashes: np.ndarray  # (rows,) uint64: each row's pandas hash, what the table digest is made of
+    stats: pd.DataFrame  # by controller: keyed (a key on some frame), low and high value
+
+    @classmethod
+    def of(cls, frames: pd.DataFrame) -> ShotRows:
+        """The rows with their hashes and per-controller stats (validated rows: no missing names)."""
+        codes, names = pd.factorize(frames["controller"])  # numpy, ~8x quicker than a groupby here
+        values = frames["value"].to_numpy()
+        low, high = np.full(len(names), np.inf), np.full(len(names), -np.inf)
+        np.minimum.at(low, codes, values)
+        np.maximum.at(high, codes, values)
+        keyed = np.bincount(codes, weights=frames["is_key"].to_numpy(), minlength=len(names)) > 0
+        stats = pd.DataFrame({"keyed": keyed, "low": low, "high": high}, index=pd.Index(names, name="controller"))
+        return cls(frames, _row_hashes(frames), stats)
+
+
+def _row_hashes(frame: pd.DataFrame) -> np.ndarray:
+    # A row's hash depends on that row alone, so a table's are its parts' laid end to end.
+    return pd.util.hash_pandas_object(frame, index=False).to_numpy()
+
+
+def table_digest(frame_hashes: np.ndarray, frame_columns: Sequence[str], shots: pd.DataFrame) -> str:
+    """A content digest of a character's tables (the long table as its rows' hashes), stable across
+    runs: what models are tagged with."""
     h = hashlib.sha256()
-    for frame in (frames, shots):
-        h.update(pd.util.hash_pandas_object(frame, index=False).to_numpy().tobytes())
-        h.update(",".join(frame.columns).encode())
+    for hashes, columns in ((frame_hashes, frame_columns), (_row_hashes(shots), shots.columns)):
+        h.update(np.ascontiguousarray(hashes).tobytes())
+        h.update(",".join(columns).encode())
     return h.hexdigest()
 
 

@@ -166,7 +166,7 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
                 for outcome in future.result():
                     summary.add(outcome)
                     if outcome.accepted:
-                        fresh[outcome.delivery.shot_id] = outcome.frames
+                        fresh[outcome.delivery.shot_id] = outcome.rows
                     else:
                         logger.warning("quarantined %s: %s", outcome.delivery.shot_id, "; ".join(map(str, outcome.problems)))
         for shot_id in plan.removed:

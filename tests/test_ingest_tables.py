@@ -13,7 +13,7 @@ from a2r.config import IngestConfig
 from a2r.extract import extract_shot
 from a2r.ingest import IngestSummary, ProjectPaths, plan_ingest, rebuild_tables, store_outcome
 from a2r.rig import load_character
-from a2r.tables import ControllerFrames, validation_problems
+from a2r.tables import ControllerFrames, ShotRows, table_digest, validation_problems
 from tests.deliveries import write_project, write_shot
 
 
@@ -87,7 +87,7 @@ def test_rebuild_from_fresh_rows_writes_the_tables_of_the_parts(tmp_path: Path) 
     for outcome in outcomes:
         store_outcome(paths, "toy", outcome)
     written = {}
-    for fresh in ({}, {o.delivery.shot_id: o.frames for o in outcomes[1:]}):
+    for fresh in ({}, {o.delivery.shot_id: o.rows for o in outcomes[1:]}):
         summary = rebuild_tables(paths, character, IngestSummary("toy"), fresh)
         tables = (paths.frames_table("toy"), paths.shots_table("toy"), paths.report("toy"))
         written[len(fresh)] = (summary, [p.read_bytes() for p in tables])
@@ -110,3 +110,23 @@ def test_the_plan_hashes_only_the_shots_the_last_ingest_saw(tmp_path: Path) -> N
     again = plan_ingest(paths, "toy")
     assert [d.shot_id for d in again.unchanged] == ["sh000", "sh001"] and all(d.content_sha256 for d in again.unchanged)
     assert [(d.shot_id, d.content_sha256) for d in again.extract] == [("sh002", None)]
+
+
+def test_the_digest_and_the_dropped_controllers_are_those_of_the_whole_written_table(tmp_path: Path) -> None:
+    # Worked out per shot on the extraction processes, they must equal what the whole table gives.
+    root = write_project(tmp_path)
+    for i in range(3):
+        write_shot(root, f"sh{i:03d}", n_frames=30 + 5 * i, seed=i)
+    paths = ProjectPaths.at(root)
+    character = load_character(paths.registry / "toy.yaml")
+    outcomes = [extract_shot(d, character, IngestConfig()) for d in plan_ingest(paths, "toy").extract]
+    for outcome in outcomes:
+        store_outcome(paths, "toy", outcome)
+    summary = rebuild_tables(paths, character, IngestSummary("toy"), {o.delivery.shot_id: o.rows for o in outcomes})
+    frames, shots = pd.read_parquet(paths.frames_table("toy")), pd.read_parquet(paths.shots_table("toy"))
+    assert summary.table_digest == table_digest(pd.util.hash_pandas_object(frames, index=False).to_numpy(), frames.columns, shots)
+    assert set(summary.dropped) == {"ear_ctl.wiggle", "lid_ctl.blink"}
+
+    whole = pd.concat([o.frames for o in outcomes], ignore_index=True)
+    expected = whole.groupby("controller", sort=False).agg(keyed=("is_key", "any"), low=("value", "min"), high=("value", "max"))
+    pd.testing.assert_frame_equal(ShotRows.of(whole).stats, expected, check_dtype=False)
