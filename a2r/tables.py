@@ -53,20 +53,20 @@ class ControllerFrames(pa.DataFrameModel):
     out_slope: Series[np.float64] = pa.Field(nullable=True)
 
     @pa.check("value", name="finite")
-    def _finite_value(cls, value: Series[float]) -> Series[bool]:
-        return pd.Series(np.isfinite(value.to_numpy()), index=value.index)
+    def _finite_value(cls, value: Series[float]) -> Series[bool] | bool:
+        return _passed_or_rows(np.isfinite(value.to_numpy()), value.index)
 
     @pa.dataframe_check(name="slopes_only_at_keys")
-    def _slopes_at_keys(cls, df: pd.DataFrame) -> Series[bool]:
+    def _slopes_at_keys(cls, df: pd.DataFrame) -> Series[bool] | bool:
         # A key has both slopes, finite; any other frame has neither.
         ins, outs = df["in_slope"].to_numpy(), df["out_slope"].to_numpy()
         keyed = df["is_key"].to_numpy()
         both = np.isfinite(ins) & np.isfinite(outs)
         neither = pd.isna(ins) & pd.isna(outs)
-        return pd.Series((keyed & both) | (~keyed & neither), index=df.index)
+        return _passed_or_rows((keyed & both) | (~keyed & neither), df.index)
 
     @pa.dataframe_check(name="frames_contiguous")
-    def _contiguous(cls, df: pd.DataFrame) -> Series[bool]:
+    def _contiguous(cls, df: pd.DataFrame) -> Series[bool] | bool:
         # Within a shot and controller, frames step by exactly one from the group's previous row.
         group = _group_codes(df, ("shot", "controller"), missing_apart=True)
         order = np.argsort(group, kind="stable")
@@ -74,10 +74,10 @@ class ControllerFrames(pa.DataFrameModel):
         step = np.diff(frames)
         ok = np.ones(len(df), dtype=bool)
         ok[order[1:]] = (group[order[1:]] != group[order[:-1]]) | (step == 1) | np.isnan(step)
-        return pd.Series(ok, index=df.index)
+        return _passed_or_rows(ok, df.index)
 
     @pa.dataframe_check(name="one_row_per_shot_frame_controller")
-    def _unique(cls, df: pd.DataFrame) -> Series[bool]:
+    def _unique(cls, df: pd.DataFrame) -> Series[bool] | bool:
         # Sorted by its (shot, controller, frame) code, a duplicate row sits beside its twin: flag both.
         group = _group_codes(df, ("shot", "controller", "frame"), missing_apart=False)
         order = np.argsort(group, kind="stable")
@@ -85,10 +85,19 @@ class ControllerFrames(pa.DataFrameModel):
         duplicated = np.zeros(len(df), dtype=bool)
         duplicated[order[1:][twin]] = True
         duplicated[order[:-1][twin]] = True
-        return pd.Series(~duplicated, index=df.index)
+        return _passed_or_rows(~duplicated, df.index)
 
     class Config:
         strict = True
+
+
+def _passed_or_rows(ok: np.ndarray, index: pd.Index) -> Series[bool] | bool:
+    """A check's answer: True when every row passes, else the rows' answers so the failures are named.
+
+    pandera builds a (here empty) failure report from a row-wise answer, which cost more than the
+    check itself on a shot that passes, as almost every shot does.
+    """
+    return True if ok.all() else pd.Series(ok, index=index)
 
 
 def _group_codes(df: pd.DataFrame, columns: Sequence[str], missing_apart: bool) -> np.ndarray:
