@@ -140,10 +140,9 @@ def _text(words: list[str], picks: np.ndarray) -> pd.Series:
 
 def extract_shot(delivery: Delivery, character: Character, config: IngestConfig) -> ShotOutcome:
     """Hash, parse, evaluate and check one shot; every problem found is reported, not just the first."""
-    delivery = delivery.hashed()
     problems = list(delivery.problems)
     if problems:
-        return ShotOutcome(delivery, problems=tuple(problems))
+        return ShotOutcome(delivery.hashed(), problems=tuple(problems))
     spec, weights = _spec(delivery, character, problems)
     clip = _clip(delivery, problems)
     if clip is not None:
@@ -155,6 +154,9 @@ def extract_shot(delivery: Delivery, character: Character, config: IngestConfig)
         audio = load_audio(delivery.audio, config.sample_rate)
     except AudioError as err:
         problems.append(Problem(err.check, err.message, file=delivery.audio.name))
+    # The audio, the largest file, was just read and hashed: its digest joins the content hash as it is.
+    delivery = delivery.hashed({delivery.audio.name: audio.info.sha256} if audio is not None else None)
+    problems.extend(delivery.problems)  # a file that could not be read now (it had none before)
     if audio is not None:
         info = audio.info
         if info.channels != 1 or info.sample_rate != config.sample_rate:

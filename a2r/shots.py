@@ -38,7 +38,7 @@ import math
 import os
 import re
 import stat
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -247,12 +247,16 @@ class Delivery:
         """Whether discovery found nothing wrong (the contents are checked later, by extraction)."""
         return not self.problems
 
-    def hashed(self) -> Delivery:
-        """This delivery with its content hash (read from its files now if discovery left it out)."""
+    def hashed(self, known: Mapping[str, str] | None = None) -> Delivery:
+        """This delivery with its content hash (read from its files now if discovery left it out).
+
+        ``known`` gives the sha256 of files the caller has just read and hashed itself (by name).
+        """
         if self.content_sha256 is not None:
             return self
+        known = known or {}
         problems: list[Problem] = []
-        digests = {p.name: digest for p in self.files if (digest := _file_sha256(p, problems)) is not None}
+        digests = {p.name: digest for p in self.files if (digest := known.get(p.name) or _file_sha256(p, problems)) is not None}
         return replace(self, content_sha256=_content_hash(digests), problems=self.problems + tuple(problems))
 
 

@@ -502,3 +502,13 @@ def test_a_file_that_vanishes_before_hashing_is_a_problem_of_the_shot(tmp_path):
     assert len(later.content_sha256) == 64
     assert [(p.check, p.file) for p in later.problems] == [("layout", "curves.anim")]
     assert "cannot read curves.anim" in later.problems[0].message
+
+
+def test_a_digest_the_caller_already_has_is_used_as_given(tmp_path):
+    import hashlib
+
+    folder = _shot(tmp_path, "sh010")
+    [unread] = discover(tmp_path, "mira", hashed=False)
+    audio = hashlib.sha256((folder / "audio.wav").read_bytes()).hexdigest()
+    assert unread.hashed({"audio.wav": audio}) == _only(tmp_path)
+    assert unread.hashed({"audio.wav": "0" * 64}).content_sha256 != _only(tmp_path).content_sha256
