@@ -163,8 +163,8 @@ def store_outcome(paths: ProjectPaths, character: str, outcome: ShotOutcome) -> 
 
 def store_crash(paths: ProjectPaths, character: str, delivery: Delivery) -> ShotOutcome:
     """Quarantine a shot whose extraction killed the process doing it (the flow found it out)."""
-    message = ("extracting this shot killed the process doing it, alone and beside others (a crash in a decoder, "
-               "or the machine out of memory); the other shots were ingested")
+    message = ("extracting this shot killed the process doing it, even run alone (a crash in a decoder, or the "
+               "machine out of memory); the other shots were ingested")
     outcome = ShotOutcome(delivery.hashed(), problems=(Problem("crash", message),))
     store_outcome(paths, character, outcome)
     return outcome
