@@ -42,7 +42,7 @@ from a2r.formats import read_curves, write_curves
 from a2r.ingest import IngestSummary, ProjectPaths, extract_and_store, plan_ingest, rebuild_tables, store_outcome
 from a2r.rig import load_character
 from a2r.shots import load_shot_spec
-from a2r.tables import ControllerFrames, validation_problems, write_parquet
+from a2r.tables import ControllerFrames, ShotRows, validation_problems, write_parquet
 
 HERE = Path(__file__).resolve().parent
 KINDS = (Tangent.AUTO, Tangent.SPLINE, Tangent.FLAT, Tangent.LINEAR, Tangent.CLAMPED)
@@ -84,17 +84,21 @@ def phases(root: Path) -> dict:
         clip = read_curves(d.curves)
         spec = load_shot_spec(d.spec_path)
         t1 = time.perf_counter()
-        load_audio(d.audio, config.sample_rate)
+        audio = load_audio(d.audio, config.sample_rate)
+        d.hashed({d.audio.name: audio.info.sha256})  # the content hash, as extraction makes it
         t2 = time.perf_counter()
         start, end = frame_range(clip, spec)
         frames = controller_frames(clip, character, d.shot_id, start, end)
         t3 = time.perf_counter()
         assert not validation_problems(frames, ControllerFrames)
         t4 = time.perf_counter()
+        ShotRows.of(frames)  # the row hashes and stats the rebuild joins: part of writing
+        t5 = time.perf_counter()
         timing["parse"] += t1 - t0
         timing["audio"] += t2 - t1
         timing["evaluate"] += t3 - t2
         timing["validate"] += t4 - t3
+        timing["write"] += t5 - t4
         total_cf += len(frames)
     # Writing: store every outcome and rebuild the character tables, as the flow does.
     outcomes = [extract_shot(d, character, config) for d in deliveries]
@@ -102,7 +106,7 @@ def phases(root: Path) -> dict:
     for outcome in outcomes:
         store_outcome(paths, "mira", outcome)
     rebuild_tables(paths, character, IngestSummary("mira"), {o.delivery.shot_id: o.rows for o in outcomes})
-    timing["write"] = time.perf_counter() - t0
+    timing["write"] += time.perf_counter() - t0
     seconds = sum(timing.values())
     return {
         "controller_frames": total_cf,
