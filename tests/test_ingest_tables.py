@@ -10,9 +10,9 @@ import pandas as pd
 import pytest
 
 from a2r.config import IngestConfig
-from a2r.extract import extract_shot
+from a2r.extract import ShotOutcome, extract_shot
 from a2r.ingest import IngestSummary, ProjectPaths, plan_ingest, rebuild_tables, store_outcome
-from a2r.rig import load_character
+from a2r.rig import Character, load_character
 from a2r.tables import ControllerFrames, ShotRows, table_digest, validation_problems
 from tests.deliveries import write_project, write_shot
 
@@ -77,7 +77,8 @@ def test_text_columns_must_hold_text() -> None:
     assert {p.row for p in problems if p.check.startswith("dtype(")} == {3}
 
 
-def test_rebuild_from_fresh_rows_writes_the_tables_of_the_parts(tmp_path: Path) -> None:
+def _three_stored_shots(tmp_path: Path) -> tuple[ProjectPaths, Character, list[ShotOutcome]]:
+    """A toy project whose three shots were extracted and stored, as the workers leave them."""
     root = write_project(tmp_path)
     for i in range(3):
         write_shot(root, f"sh{i:03d}", n_frames=30 + 5 * i, seed=i)
@@ -86,6 +87,11 @@ def test_rebuild_from_fresh_rows_writes_the_tables_of_the_parts(tmp_path: Path) 
     outcomes = [extract_shot(d, character, IngestConfig()) for d in plan_ingest(paths, "toy").extract]
     for outcome in outcomes:
         store_outcome(paths, "toy", outcome)
+    return paths, character, outcomes
+
+
+def test_rebuild_from_fresh_rows_writes_the_tables_of_the_parts(tmp_path: Path) -> None:
+    paths, character, outcomes = _three_stored_shots(tmp_path)
     written = {}
     for fresh in ({}, {o.delivery.shot_id: o.rows for o in outcomes[1:]}):
         summary = rebuild_tables(paths, character, IngestSummary("toy"), fresh)
@@ -114,14 +120,7 @@ def test_the_plan_hashes_only_the_shots_the_last_ingest_saw(tmp_path: Path) -> N
 
 def test_the_digest_and_the_dropped_controllers_are_those_of_the_whole_written_table(tmp_path: Path) -> None:
     # Worked out per shot on the extraction processes, they must equal what the whole table gives.
-    root = write_project(tmp_path)
-    for i in range(3):
-        write_shot(root, f"sh{i:03d}", n_frames=30 + 5 * i, seed=i)
-    paths = ProjectPaths.at(root)
-    character = load_character(paths.registry / "toy.yaml")
-    outcomes = [extract_shot(d, character, IngestConfig()) for d in plan_ingest(paths, "toy").extract]
-    for outcome in outcomes:
-        store_outcome(paths, "toy", outcome)
+    paths, character, outcomes = _three_stored_shots(tmp_path)
     summary = rebuild_tables(paths, character, IngestSummary("toy"), {o.delivery.shot_id: o.rows for o in outcomes})
     frames, shots = pd.read_parquet(paths.frames_table("toy")), pd.read_parquet(paths.shots_table("toy"))
     assert summary.table_digest == table_digest(pd.util.hash_pandas_object(frames, index=False).to_numpy(), frames.columns, shots)
