@@ -9,7 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from a2r.curves import CLAMPED_TOLERANCE, Curve, CurveKind, Infinity, Key, Tangent, resolve_many, resolve_tangents, sample_many
+from a2r.curves import Curve, CurveKind, Infinity, Key, Tangent, sample_many
+from a2r.tangents import CLAMPED_TOLERANCE, resolve_many, resolve_tangents
 
 T = Tangent
 

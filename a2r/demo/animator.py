@@ -46,7 +46,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from a2r.curves import CLAMPED_TOLERANCE, Clip, Curve, Key, Tangent
+from a2r.curves import Clip, Curve, Key, Tangent
 from a2r.demo.animstats import stats
 from a2r.demo.keying import Segment, Shot, TrackKey, clip_channels, segments
 from a2r.demo.lipsync import speech_poses, speech_track
@@ -65,6 +65,7 @@ from a2r.demo.style import (
     AnimatorStyle,
 )
 from a2r.rig import Character
+from a2r.tangents import CLAMPED_TOLERANCE
 
 __all__ = [
     "AnimatorStyle",
