@@ -285,8 +285,9 @@ def discover(character_dir: str | Path, character: str, hashed: bool = True) -> 
             continue  # a plain file beside the shots
         nested = [] if _has_shot_files(path) else _nested_shots(root, path, (name,), 1, {os.path.realpath(path)})
         for folder, parts in nested or [(path, (name,))]:
-            deliveries.append(_delivery(root, character, folder, parts, hashed))
-    return sorted(deliveries, key=lambda d: d.shot_id)
+            deliveries.append(_delivery(root, character, folder, parts))
+    deliveries.sort(key=lambda d: d.shot_id)
+    return [d.hashed() for d in deliveries] if hashed else deliveries
 
 
 def report_name(shot_id: str) -> str:
@@ -382,31 +383,26 @@ def _unsafe_reason(name: str) -> str:
 
 def _broken_delivery(character: str, shot_id: str, folder: Path, problem: Problem) -> Delivery:
     problems = (*_shot_id_problems((shot_id,)), problem)
-    return Delivery(character, shot_id, folder, None, None, None, None, (), _content_hash({}), problems)
+    return Delivery(character, shot_id, folder, None, None, None, None, (), None, problems)
 
 
-def _delivery(root: Path, character: str, folder: Path, parts: tuple[str, ...], hashed: bool) -> Delivery:
+def _delivery(root: Path, character: str, folder: Path, parts: tuple[str, ...]) -> Delivery:
+    """The shot in ``folder`` with its files checked but not read (``Delivery.hashed()`` reads them)."""
     shot_id = "/".join(parts)
     problems = _shot_id_problems(parts)
     try:
         names = _listing(folder)
     except OSError as exc:
         problems.append(Problem("layout", f"cannot list the shot folder: {exc.strerror or exc}"))
-        return Delivery(character, shot_id, folder, None, None, None, None, (), _content_hash({}), tuple(problems))
+        return Delivery(character, shot_id, folder, None, None, None, None, (), None, tuple(problems))
 
     present = [n for n in names if n in SHOT_FILE_NAMES]  # every shot file there, usable or not
-    usable = []
+    usable = set()
     for name in present:
         if name in POSE_NAMES and "curves.ma" not in present:
             continue  # a pose map only means something beside a .ma
         if _usable_file(root, folder / name, name, problems):
-            usable.append(name)
-    digests: dict[str, str] = {}  # of the usable files that could be read
-    for name in usable if hashed else ():
-        digest = _file_sha256(folder / name, problems)
-        if digest is not None:
-            digests[name] = digest
-    readable = set(digests) if hashed else set(usable)
+            usable.add(name)
 
     def role(candidates: Sequence[str], what: str, required: bool) -> Path | None:
         found = [n for n in candidates if n in present]
@@ -418,7 +414,7 @@ def _delivery(root: Path, character: str, folder: Path, parts: tuple[str, ...], 
             message = f"{len(found)} {what} files ({', '.join(found)}); deliver exactly one"
             problems.append(Problem("layout", message, file=found[1]))
             return None
-        return folder / found[0] if found[0] in readable else None
+        return folder / found[0] if found[0] in usable else None
 
     audio = role(AUDIO_NAMES, "audio", True)
     curves = role(CURVES_NAMES, "curves", True)
@@ -426,8 +422,8 @@ def _delivery(root: Path, character: str, folder: Path, parts: tuple[str, ...], 
         role(POSE_NAMES, "pose", False)
     spec_path = role((SPEC_NAME,), "shot spec", True)
     phones = role((PHONES_NAME,), "phones", False)
-    files = tuple(folder / n for n in sorted(readable))
-    return Delivery(character, shot_id, folder, audio, curves, spec_path, phones, files, _content_hash(digests) if hashed else None, tuple(problems))
+    files = tuple(folder / n for n in sorted(usable))
+    return Delivery(character, shot_id, folder, audio, curves, spec_path, phones, files, None, tuple(problems))
 
 
 def _missing_message(what: str, candidates: Sequence[str], names: list[str]) -> str:

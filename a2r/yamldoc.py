@@ -93,7 +93,7 @@ def parse_yaml(path: Path, text: str, expected: str) -> tuple[object, dict[Loc, 
     return data, lines
 
 
-def _index(path: Path, loader: yaml.BaseLoader, node: yaml.Node, loc: Loc, lines: dict[Loc, int]) -> None:
+def _index(path: Path, loader: yaml.constructor.SafeConstructor, node: yaml.Node, loc: Loc, lines: dict[Loc, int]) -> None:
     """Record the line of each mapping key and sequence item below ``node``; reject duplicate keys."""
     if isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
