@@ -36,6 +36,9 @@ MAX_DURATION_S = 4 * 3600.0
 _FORMATS = {"WAV": "wav", "WAVEX": "wav", "RF64": "wav", "FLAC": "flac", "OGG": "ogg"}
 _EXTENSIONS = {".wav": "wav", ".wave": "wav", ".flac": "flac", ".ogg": "ogg", ".oga": "ogg", ".opus": "ogg"}
 
+#: PCM subtypes libsndfile reads fastest as integers (a copy), then scaled here to [-1, 1).
+_NATIVE_PCM = {"PCM_16": ("int16", np.float32(2.0**-15)), "PCM_24": ("int32", np.float32(2.0**-31)), "PCM_32": ("int32", np.float32(2.0**-31))}
+
 _RIFF_MAGIC = {b"RIFF": "<", b"RIFX": ">", b"RF64": "<", b"BW64": "<"}
 _OGG_MAX_PAGE = 27 + 255 + 255 * 255  # header + full segment table + full body
 _HASH_IN_THREAD_BYTES = 1 << 20  # below this, hashing inline is cheaper than a thread
@@ -185,8 +188,9 @@ def _decode(path: Path, data: bytes) -> tuple[int, int, int, np.ndarray]:
                 f"header declares {declared} frames ({declared / rate / 3600:.1f} h); longer than {MAX_DURATION_S / 3600:g} h is refused as corrupt",
                 "audio.too_long",
             )
+        native, scale = _NATIVE_PCM.get(subtype, ("float32", None))
         try:
-            block = sound.read(dtype="float32", always_2d=True)
+            block = sound.read(dtype=native, always_2d=True)
         except MemoryError:
             raise AudioError(path, f"too large to decode ({declared} frames x {channels} channels)", "audio.too_long") from None
         except Exception as exc:
@@ -198,6 +202,8 @@ def _decode(path: Path, data: bytes) -> tuple[int, int, int, np.ndarray]:
     if frames == 0:
         raise AudioError(path, f"no samples ({kind.upper()} {subtype}, {channels} channel(s), {rate} Hz, 0 frames)", "audio.empty")
 
+    if scale is not None:  # the same floats libsndfile gives: the scale is a power of two
+        block = np.multiply(block, scale, dtype=np.float32)
     if channels == 1:
         mono = np.ascontiguousarray(block[:, 0])
     else:

@@ -136,6 +136,21 @@ def test_8_and_24_bit_wav(tmp_path: Path, subtype: str, tolerance: float) -> Non
     np.testing.assert_allclose(audio.samples, source, atol=tolerance)
 
 
+@pytest.mark.parametrize(("format_", "subtype"), [("WAV", "PCM_16"), ("WAV", "PCM_24"), ("WAV", "PCM_32"), ("FLAC", "PCM_16"), ("FLAC", "PCM_24")])
+@pytest.mark.parametrize("channels", [1, 2])
+def test_integer_pcm_decodes_to_the_floats_libsndfile_gives(tmp_path: Path, format_: str, subtype: str, channels: int) -> None:
+    # Integer PCM is read as integers and scaled here: it must give libsndfile's own floats, bit for bit.
+    source = np.random.default_rng(0).uniform(-1, 1, (4000, channels))
+    source[:3] = [[1.0] * channels, [-1.0] * channels, [1e-9] * channels]  # full scale both ways, and below one step
+    path = tmp_path / f"audio.{format_.lower()}"
+    sf.write(path, source, 16000, format=format_, subtype=subtype)
+
+    audio = load_audio(path)
+
+    reference, _ = sf.read(path, dtype="float32", always_2d=True)
+    np.testing.assert_array_equal(audio.samples, reference @ np.full(channels, 1 / channels, dtype=np.float32) if channels > 1 else reference[:, 0])
+
+
 def test_rf64_wav_decodes(tmp_path: Path) -> None:
     source = tone(440, 0.25, 16000)
     path = tmp_path / "audio.wav"
