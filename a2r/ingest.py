@@ -4,8 +4,8 @@ The steps are pure functions over a project folder; ``flows/ingest.py`` wires th
 flow (extraction of shots in parallel, the rest after). Layout under the project root:
 
 - ``data/shots/<character>/<shot>/``: deliveries (read only, never modified);
-- ``data/tables/<character>/shots/<shot>.parquet`` and ``.json``: each accepted shot's rows and
-  per-shot record, kept so an unchanged shot is never extracted again;
+- ``data/tables/<character>/shots/<shot>.arrow`` and ``.json``: each accepted shot's rows (Arrow
+  IPC) and per-shot record, kept so an unchanged shot is never extracted again;
 - ``data/tables/<character>.parquet``, ``<character>.shots.parquet``, ``<character>.report.json``:
   the character's tables (unkeyed controllers dropped) and what went into them;
 - ``data/quarantine/<character>/<shot>.json``: every rejected shot with each problem found.
@@ -29,7 +29,7 @@ from a2r.extract import ShotOutcome, extract_shot, face_controllers
 from a2r.problems import Problem
 from a2r.rig import Character
 from a2r.shots import Delivery, discover, report_name
-from a2r.tables import Shots, ShotRows, emotion_columns, table_digest, validation_problems, write_parquet
+from a2r.tables import Shots, ShotRows, emotion_columns, read_part, table_digest, validation_problems, write_parquet, write_part
 
 
 class IngestBusy(RuntimeError):
@@ -58,8 +58,8 @@ class ProjectPaths:
         )
 
     def part(self, character: str, shot_id: str) -> Path:
-        """The stored rows of one accepted shot (``.parquet``; its record is the ``.json`` beside)."""
-        return self.tables / character / "shots" / f"{report_name(shot_id)}.parquet"
+        """The stored rows of one accepted shot (``.arrow``; its record is the ``.json`` beside)."""
+        return self.tables / character / "shots" / f"{report_name(shot_id)}.arrow"
 
     def quarantine_report(self, character: str, shot_id: str) -> Path:
         return self.quarantine / character / f"{report_name(shot_id)}.json"
@@ -152,7 +152,7 @@ def store_outcome(paths: ProjectPaths, character: str, outcome: ShotOutcome) -> 
     shot_id = outcome.delivery.shot_id
     part, report = paths.part(character, shot_id), paths.quarantine_report(character, shot_id)
     if outcome.accepted:
-        write_parquet(outcome.frames, part)
+        write_part(outcome.frames, part)
         write_text_atomic(part.with_suffix(".json"), json.dumps(outcome.shot, indent=1, sort_keys=True) + "\n")
         report.unlink(missing_ok=True)
     else:
@@ -255,7 +255,7 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
         raise RuntimeError(f"per-shot table of {name!r} fails validation: {'; '.join(map(str, problems[:5]))}")
 
     fresh = fresh or {}
-    parts = [fresh[r["shot"]] if r["shot"] in fresh else ShotRows.of(pd.read_parquet(paths.part(name, r["shot"]))) for r in records]
+    parts = [fresh[r["shot"]] if r["shot"] in fresh else ShotRows.of(read_part(paths.part(name, r["shot"]))) for r in records]
     frames = pd.concat([p.frames for p in parts], ignore_index=True) if parts else _empty_frames()
     hashes = np.concatenate([p.row_hashes for p in parts]) if parts else np.zeros(0, dtype=np.uint64)
     summary.dropped = unkeyed_controllers([p.stats for p in parts]) if parts else {c: "no accepted shot" for c in face_controllers(character)}

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 import pandera.pandas as pa
 import pyarrow
+import pyarrow.feather as feather
 import pyarrow.parquet as pq
 from pandera.dtypes import DataType
 from pandera.engines import pandas_engine
@@ -187,6 +188,19 @@ def write_parquet(frame: pd.DataFrame, path: Path) -> None:
     table = pyarrow.Table.from_pandas(frame, preserve_index=False, nthreads=1)
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp, compression="zstd", use_dictionary=text)
+
+
+def write_part(frame: pd.DataFrame, path: Path) -> None:
+    """Write one shot's rows atomically as an Arrow IPC file (lz4): ingest's own store of extracted
+    shots, not a contract, where Parquet took ~2x as long to write and read."""
+    table = pyarrow.Table.from_pandas(frame, preserve_index=False, nthreads=1)
+    with atomic_path(path) as tmp:
+        feather.write_feather(table, tmp, compression="lz4")
+
+
+def read_part(path: Path) -> pd.DataFrame:
+    """One shot's rows as :func:`write_part` stored them (the same dtypes, so the same row hashes)."""
+    return feather.read_table(path).to_pandas()
 
 
 @dataclass(frozen=True)
