@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow
+import pyarrow.compute as pc
 from filelock import FileLock, Timeout
 
 from a2r.atomic import write_text_atomic
@@ -152,7 +154,7 @@ def store_outcome(paths: ProjectPaths, character: str, outcome: ShotOutcome) -> 
     shot_id = outcome.delivery.shot_id
     part, report = paths.part(character, shot_id), paths.quarantine_report(character, shot_id)
     if outcome.accepted:
-        write_part(outcome.frames, part)
+        write_part(outcome.rows, part)
         write_text_atomic(part.with_suffix(".json"), json.dumps(outcome.shot, indent=1, sort_keys=True) + "\n")
         report.unlink(missing_ok=True)
     else:
@@ -255,18 +257,19 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
         raise RuntimeError(f"per-shot table of {name!r} fails validation: {'; '.join(map(str, problems[:5]))}")
 
     fresh = fresh or {}
-    parts = [fresh[r["shot"]] if r["shot"] in fresh else ShotRows.of(read_part(paths.part(name, r["shot"]))) for r in records]
-    frames = pd.concat([p.frames for p in parts], ignore_index=True) if parts else _empty_frames()
+    parts = [fresh[r["shot"]] if r["shot"] in fresh else read_part(paths.part(name, r["shot"])) for r in records]
+    # Laid end to end without copying; one dictionary per text column, as the Parquet writer wants.
+    frames = pyarrow.concat_tables([p.table for p in parts]).unify_dictionaries() if parts else _empty_frames()
     hashes = np.concatenate([p.row_hashes for p in parts]) if parts else np.zeros(0, dtype=np.uint64)
     summary.dropped = unkeyed_controllers([p.stats for p in parts]) if parts else {c: "no accepted shot" for c in face_controllers(character)}
     if summary.dropped:
-        kept = ~frames["controller"].isin(list(summary.dropped)).to_numpy()
-        frames, hashes = frames[kept].reset_index(drop=True), hashes[kept]
+        kept = pc.invert(pc.is_in(frames.column("controller"), value_set=pyarrow.array(list(summary.dropped))))
+        frames, hashes = frames.filter(kept), hashes[kept.to_numpy(zero_copy_only=False)]
     summary.frames = int(shots["n_frames"].sum())
-    summary.controller_frames = len(frames)
+    summary.controller_frames = frames.num_rows
 
     (paths.quarantine / name).mkdir(parents=True, exist_ok=True)  # a DVC output even when empty
-    summary.table_digest = table_digest(hashes, frames.columns, shots)
+    summary.table_digest = table_digest(hashes, frames.column_names, shots)
     write_parquet(frames, paths.frames_table(name))
     write_parquet(shots, paths.shots_table(name))
     report = {
@@ -299,18 +302,21 @@ def summary_from_report(paths: ProjectPaths, summary: IngestSummary) -> IngestSu
     return summary
 
 
-def _empty_frames() -> pd.DataFrame:
-    return pd.DataFrame(
-        {
-            "shot": pd.Series(dtype="str"),
-            "frame": pd.Series(dtype=np.int64),
-            "controller": pd.Series(dtype="str"),
-            "value": pd.Series(dtype=np.float64),
-            "is_key": pd.Series(dtype=bool),
-            "in_slope": pd.Series(dtype=np.float64),
-            "out_slope": pd.Series(dtype=np.float64),
-        }
-    )
+def _empty_frames() -> pyarrow.Table:
+    """The long table of a character with no accepted shot."""
+    return ShotRows.of(
+        pd.DataFrame(
+            {
+                "shot": pd.Series(dtype="str"),
+                "frame": pd.Series(dtype=np.int64),
+                "controller": pd.Series(dtype="str"),
+                "value": pd.Series(dtype=np.float64),
+                "is_key": pd.Series(dtype=bool),
+                "in_slope": pd.Series(dtype=np.float64),
+                "out_slope": pd.Series(dtype=np.float64),
+            }
+        )
+    ).table
 
 
 def quarantine_lines(paths: ProjectPaths, character: str, shot_id: str) -> list[str]:

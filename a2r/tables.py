@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 import pandera.pandas as pa
 import pyarrow
+import pyarrow.compute as pc
 import pyarrow.feather as feather
 import pyarrow.parquet as pq
 from pandera.dtypes import DataType
@@ -177,52 +178,78 @@ def validation_problems(frame: pd.DataFrame, schema: type[pa.DataFrameModel], de
     return []
 
 
-def write_parquet(frame: pd.DataFrame, path: Path) -> None:
+def write_parquet(table: pd.DataFrame | pyarrow.Table, path: Path) -> None:
     """Write a table atomically (temp file + rename), without the index.
 
     Only text columns are dictionary-encoded: on float columns a dictionary costs 8x the write
-    time for nothing, since animation values rarely repeat.
+    time for nothing, since animation values rarely repeat. Text already dictionary-encoded in
+    Arrow is written as it is, without the Arrow schema, so readers get plain str columns back.
     """
-    text = [c for c in frame.columns if pd.api.types.is_string_dtype(frame[c]) or frame[c].dtype == object]
-    # One conversion thread: a table this size converts faster than threads start.
-    table = pyarrow.Table.from_pandas(frame, preserve_index=False, nthreads=1)
+    if isinstance(table, pd.DataFrame):
+        # One conversion thread: a table this size converts faster than threads start.
+        table = pyarrow.Table.from_pandas(table, preserve_index=False, nthreads=1)
+    encoded = [f.name for f in table.schema if pyarrow.types.is_dictionary(f.type)]
+    text = encoded + [f.name for f in table.schema if pyarrow.types.is_string(f.type) or pyarrow.types.is_large_string(f.type)]
     with atomic_path(path) as tmp:
-        pq.write_table(table, tmp, compression="zstd", use_dictionary=text)
+        pq.write_table(table, tmp, compression="zstd", use_dictionary=text, store_schema=not encoded)
 
 
-def write_part(frame: pd.DataFrame, path: Path) -> None:
-    """Write one shot's rows atomically as an Arrow IPC file (lz4): ingest's own store of extracted
-    shots, not a contract, where Parquet took ~2x as long to write and read."""
-    table = pyarrow.Table.from_pandas(frame, preserve_index=False, nthreads=1)
-    with atomic_path(path) as tmp:
-        feather.write_feather(table, tmp, compression="lz4")
-
-
-def read_part(path: Path) -> pd.DataFrame:
-    """One shot's rows as :func:`write_part` stored them (the same dtypes, so the same row hashes)."""
-    return feather.read_table(path).to_pandas()
+TEXT_COLUMNS = ("shot", "controller")  # of the long table: a few names, repeated on every row
+_ROW_HASH = "row_hash"
 
 
 @dataclass(frozen=True)
 class ShotRows:
     """One shot's rows of the long table, with what rebuilding the character's tables needs of
-    them, worked out where the rows were made (on the extraction processes, in parallel)."""
+    them, worked out where the rows were made (on the extraction processes, in parallel).
 
-    frames: pd.DataFrame
+    The rows are an Arrow table whose text columns are dictionary-encoded: half the bytes of the
+    pandas frame to send from a worker process, and joined and written without conversion.
+    """
+
+    table: pyarrow.Table
     row_hashes: np.ndarray  # (rows,) uint64: each row's pandas hash, what the table digest is made of
     stats: pd.DataFrame  # by controller: keyed (a key on some frame), low and high value
 
     @classmethod
     def of(cls, frames: pd.DataFrame) -> ShotRows:
-        """The rows with their hashes and per-controller stats (validated rows: no missing names)."""
-        codes, names = pd.factorize(frames["controller"])  # numpy, ~8x quicker than a groupby here
-        values = frames["value"].to_numpy()
+        """The rows of a validated frame (no missing names) with their hashes and per-controller stats."""
+        table = pyarrow.Table.from_pandas(frames, preserve_index=False, nthreads=1).replace_schema_metadata(None)
+        for name in TEXT_COLUMNS:
+            i = table.schema.get_field_index(name)
+            table = table.set_column(i, name, pc.dictionary_encode(table.column(i)))
+        return cls._with_stats(table, _row_hashes(frames))
+
+    @classmethod
+    def _with_stats(cls, table: pyarrow.Table, row_hashes: np.ndarray) -> ShotRows:
+        controller = table.column("controller").combine_chunks()
+        codes, names = controller.indices.to_numpy(), controller.dictionary.to_numpy(zero_copy_only=False)
+        values = table.column("value").to_numpy()
         low, high = np.full(len(names), np.inf), np.full(len(names), -np.inf)
         np.minimum.at(low, codes, values)
         np.maximum.at(high, codes, values)
-        keyed = np.bincount(codes, weights=frames["is_key"].to_numpy(), minlength=len(names)) > 0
-        stats = pd.DataFrame({"keyed": keyed, "low": low, "high": high}, index=pd.Index(names, name="controller"))
-        return cls(frames, _row_hashes(frames), stats)
+        keys = np.bincount(codes, weights=table.column("is_key").to_numpy(), minlength=len(names))
+        present = np.bincount(codes, minlength=len(names)) > 0
+        stats = pd.DataFrame({"keyed": keys > 0, "low": low, "high": high}, index=pd.Index(names, name="controller"))
+        return cls(table, row_hashes, stats[present])
+
+    @property
+    def frames(self) -> pd.DataFrame:
+        """The rows as a pandas frame of the long table (str text columns)."""
+        return self.table.to_pandas().astype({c: "str" for c in TEXT_COLUMNS})
+
+
+def write_part(rows: ShotRows, path: Path) -> None:
+    """Keep one shot's rows and their hashes atomically as an Arrow IPC file (lz4): ingest's own
+    store of extracted shots, not a contract, where Parquet took ~2x as long to write and read."""
+    with atomic_path(path) as tmp:
+        feather.write_feather(rows.table.append_column(_ROW_HASH, pyarrow.array(rows.row_hashes)), tmp, compression="lz4")
+
+
+def read_part(path: Path) -> ShotRows:
+    """One shot's rows as :func:`write_part` kept them."""
+    table = feather.read_table(path)
+    return ShotRows._with_stats(table.drop_columns([_ROW_HASH]), table.column(_ROW_HASH).to_numpy())
 
 
 def _row_hashes(frame: pd.DataFrame) -> np.ndarray:

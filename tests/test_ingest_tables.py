@@ -127,5 +127,7 @@ def test_the_digest_and_the_dropped_controllers_are_those_of_the_whole_written_t
     assert set(summary.dropped) == {"ear_ctl.wiggle", "lid_ctl.blink"}
 
     whole = pd.concat([o.frames for o in outcomes], ignore_index=True)
+    # Written from dictionary-encoded Arrow columns, the table still reads back with str columns.
+    pd.testing.assert_frame_equal(frames, whole[~whole["controller"].isin(list(summary.dropped))].reset_index(drop=True))
     expected = whole.groupby("controller", sort=False).agg(keyed=("is_key", "any"), low=("value", "min"), high=("value", "max"))
     pd.testing.assert_frame_equal(ShotRows.of(whole).stats, expected, check_dtype=False)
