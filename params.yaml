@@ -7,7 +7,7 @@ ingest:
   silence_dbfs: -50.0     # audio peaking below this is rejected as silent
   audio_slack_frames: 1.0 # audio may end this many frames before the animation
   workers: 4              # concurrent extraction tasks
-  shots_per_task: 16      # most shots one extraction task takes on (each task costs Prefect's server CPU)
+  shots_per_task: 32      # most shots one extraction task takes on (each task costs Prefect's server CPU)
   processes: null         # worker processes doing the extraction: null = one per core, 0 = the flow's own
   lock_timeout_s: 600.0   # wait for another ingest of the same character
 
