@@ -20,6 +20,7 @@ import pyarrow
 import pyarrow.compute as pc
 import pyarrow.feather as feather
 import pyarrow.parquet as pq
+from pandas.arrays import ArrowStringArray
 from pandera.dtypes import DataType
 from pandera.engines import pandas_engine
 from pandera.typing import Series
@@ -70,6 +71,8 @@ class ControllerFrames(pa.DataFrameModel):
     @pa.dataframe_check(name="frames_contiguous")
     def _contiguous(cls, df: pd.DataFrame) -> Series[bool] | bool:
         # Within a shot and controller, frames step by exactly one from the group's previous row.
+        if _frame_major(df):
+            return True
         group = _group_codes(df, ("shot", "controller"), missing_apart=True)
         order = np.argsort(group, kind="stable")
         frames = df["frame"].to_numpy(dtype=float, na_value=np.nan)[order]
@@ -81,6 +84,8 @@ class ControllerFrames(pa.DataFrameModel):
     @pa.dataframe_check(name="one_row_per_shot_frame_controller")
     def _unique(cls, df: pd.DataFrame) -> Series[bool] | bool:
         # Sorted by its (shot, controller, frame) code, a duplicate row sits beside its twin: flag both.
+        if _frame_major(df):
+            return True
         group = _group_codes(df, ("shot", "controller", "frame"), missing_apart=False)
         order = np.argsort(group, kind="stable")
         twin = group[order[1:]] == group[order[:-1]]
@@ -100,6 +105,31 @@ def _passed_or_rows(ok: np.ndarray, index: pd.Index) -> Series[bool] | bool:
     check itself on a shot that passes, as almost every shot does.
     """
     return True if ok.all() else pd.Series(ok, index=index)
+
+
+def _frame_major(df: pd.DataFrame) -> bool:
+    """Whether the rows are laid out as extraction makes them: one shot, frame after frame (each one
+    more than the last), every frame the same distinct controllers in the same order, no missing value.
+
+    Such rows pass the contiguity and uniqueness checks as they are: telling so takes a few
+    comparisons, where grouping the rows hashes every name (most of a shot's validation time).
+    """
+    frame, shot, controller = df["frame"], df["shot"], df["controller"]
+    if len(df) == 0 or frame.dtype != np.int64 or not all(isinstance(c.array, ArrowStringArray) for c in (shot, controller)):
+        return False
+    frames = frame.to_numpy()
+    width = int(np.argmax(frames != frames[0])) or len(frames)  # rows of the first frame
+    if len(frames) % width:
+        return False
+    names, shots = pyarrow.array(controller), pyarrow.array(shot)
+    first = names.slice(0, width)
+    return (
+        names.null_count == shots.null_count == 0  # (equality with a null is null, which pc.all skips)
+        and pc.count_distinct(first).as_py() == width
+        and pc.all(pc.equal(shots, shots[0])).as_py()
+        and np.array_equal(frames, np.repeat(np.arange(frames[0], frames[0] + len(frames) // width), width))
+        and pc.all(pc.equal(names, first.take(np.tile(np.arange(width), len(frames) // width)))).as_py()
+    )
 
 
 def _group_codes(df: pd.DataFrame, columns: Sequence[str], missing_apart: bool) -> np.ndarray:

@@ -13,7 +13,7 @@ from a2r.config import IngestConfig
 from a2r.extract import ShotOutcome, extract_shot
 from a2r.ingest import IngestSummary, ProjectPaths, plan_ingest, rebuild_tables, store_outcome
 from a2r.rig import Character, load_character
-from a2r.tables import ControllerFrames, ShotRows, table_digest, validation_problems
+from a2r.tables import ControllerFrames, ShotRows, _frame_major, table_digest, validation_problems
 from tests.deliveries import write_project, write_shot
 
 
@@ -59,6 +59,60 @@ def test_checks_match_their_pandas_definitions(seed: int) -> None:
     for name, expected in _reference(frames).items():
         assert not expected.all(), f"{name}: the table should break the check somewhere"
         pd.testing.assert_series_equal(got[name], expected.astype(bool), check_names=False, obj=name)
+
+
+def _frame_major_table() -> pd.DataFrame:
+    """Rows as extraction lays them out: one shot, frame after frame, the same controllers in each."""
+    names, n = ["jaw.ty", "lip.tx", "brow.rz"], 6
+    return pd.DataFrame(
+        {
+            "shot": pd.Series(["sh1"] * (3 * n), dtype="str"),
+            "frame": np.repeat(np.arange(10, 10 + n, dtype=np.int64), 3),
+            "controller": pd.Series(names * n, dtype="str"),
+            "value": np.linspace(0, 1, 3 * n),
+            "is_key": np.zeros(3 * n, dtype=bool),
+            "in_slope": np.full(3 * n, np.nan),
+            "out_slope": np.full(3 * n, np.nan),
+        }
+    )
+
+
+def _set(column: str, rows: list[int], value) -> callable:
+    def change(frames: pd.DataFrame) -> pd.DataFrame:
+        frames = frames.copy()
+        frames.loc[rows, column] = value
+        return frames
+
+    return change
+
+
+FRAME_MAJOR_DEFECTS = {
+    "none": lambda f: f,
+    "a frame skipped": lambda f: f.assign(frame=np.where(f.index >= 9, f["frame"] + 1, f["frame"])),
+    "a controller twice in a frame": _set("controller", [4], "jaw.ty"),
+    "the controllers of a frame in another order": _set("controller", [3, 4], ["lip.tx", "jaw.ty"]),
+    "a second shot": _set("shot", list(range(9, 18)), "sh2"),
+    "a missing name": _set("controller", [5], None),
+    "a missing shot": _set("shot", [7], None),
+    "the last frame cut short": lambda f: f.iloc[:-1],
+    "frames counting down": lambda f: f.assign(frame=f["frame"].to_numpy()[::-1]),
+    "one frame twice": lambda f: f.assign(frame=np.where(f.index >= 3, f["frame"] - 1, f["frame"])),
+}
+
+
+@pytest.mark.parametrize("defect", FRAME_MAJOR_DEFECTS)
+def test_checks_of_rows_laid_out_as_extracted_match_their_pandas_definitions(defect: str) -> None:
+    # Rows laid out as extraction makes them pass without grouping; any other layout, valid or not
+    # (a skipped, doubled or reversed frame, a controller twice), gets the answers of the grouping.
+    frames = FRAME_MAJOR_DEFECTS[defect](_frame_major_table())
+    assert _frame_major(frames) == (defect == "none")
+    expected = _reference(frames)
+    for name, check in (("frames_contiguous", ControllerFrames._contiguous), ("one_row_per_shot_frame_controller", ControllerFrames._unique)):
+        got = check(frames)
+        if got is True:
+            assert expected[name].all(), name
+        else:
+            pd.testing.assert_series_equal(got, expected[name].astype(bool), check_names=False, obj=name)
 
 
 def test_validation_names_every_failing_row() -> None:
