@@ -11,7 +11,10 @@ tangents, real WAV audio) of at least 200,000 controller-frames, then measures i
   the extraction processes, the figure is the median of the other three (the ephemeral server's
   start is excluded); then the same on a delivery four times larger (``flow_large``);
 - Prefect's own cost per flow run, the baseline of those figures: a flow that does nothing, run
-  on the same server (``prefect_empty_flow_seconds``).
+  on the same server (``prefect_empty_flow_seconds``);
+- from the two flow figures, the flow's cost as a line in the delivery's size (``flow_line``): its
+  fixed seconds per run, the marginal rate at which added controller-frames go through, and the
+  smallest delivery that goes through at the goal's rate (none when the marginal rate is below it).
 
 Run: ``python bench/ingest.py [--shots 16] [--frames 500] [--workdir DIR]``.
 """
@@ -45,6 +48,7 @@ from a2r.shots import load_shot_spec
 from a2r.tables import ControllerFrames, ShotRows, validation_problems, write_parquet
 
 HERE = Path(__file__).resolve().parent
+GOAL = 500_000  # controller-frames per second, on a 2-core machine
 KINDS = (Tangent.AUTO, Tangent.SPLINE, Tangent.FLAT, Tangent.LINEAR, Tangent.CLAMPED)
 
 
@@ -157,6 +161,15 @@ def flow_run(root: Path, runs: int = 4) -> dict:
     }
 
 
+def flow_line(small: dict, large: dict, goal: float) -> dict:
+    """The flow's seconds as fixed + controller_frames / marginal rate, through its two measured sizes."""
+    marginal = (large["controller_frames"] - small["controller_frames"]) / (large["seconds"] - small["seconds"])
+    fixed = small["seconds"] - small["controller_frames"] / marginal
+    # cf / (fixed + cf / marginal) >= goal  <=>  cf >= goal * fixed / (1 - goal / marginal)
+    at_goal = goal * fixed / (1 - goal / marginal) if marginal > goal else None
+    return {"fixed_seconds": fixed, "marginal_controller_frames_per_second": marginal, "goal_reached_from_controller_frames": at_goal}
+
+
 def empty_flow_seconds(runs: int = 7) -> float:
     """Median run time of a Prefect flow that does nothing: what any flow run costs on this server."""
     from prefect import flow
@@ -201,7 +214,8 @@ def main() -> int:
         report["flow"] = flow_run(root)
         report["flow_large"] = {"shots": 4 * args.shots, **flow_run(large)}
         report["prefect_empty_flow_seconds"] = empty_flow_seconds()
-    report["goal_controller_frames_per_second"] = 500_000
+    report["goal_controller_frames_per_second"] = GOAL
+    report["flow_line"] = flow_line(report["flow"], report["flow_large"], GOAL)
     json.dump(report, sys.stdout, indent=1)
     sys.stdout.write("\n")
     if args.workdir is None:
