@@ -258,6 +258,7 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
 
     fresh = fresh or {}
     parts = [fresh[r["shot"]] if r["shot"] in fresh else read_part(paths.part(name, r["shot"])) for r in records]
+    _prune_parts(paths, name, records)
     # Laid end to end without copying; one dictionary per text column, as the Parquet writer wants.
     frames = pyarrow.concat_tables([p.table for p in parts]).unify_dictionaries() if parts else _empty_frames()
     hashes = np.concatenate([p.row_hashes for p in parts]) if parts else np.zeros(0, dtype=np.uint64)
@@ -284,6 +285,15 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
     }
     write_text_atomic(paths.report(name), json.dumps(report, indent=1) + "\n")
     return summary
+
+
+def _prune_parts(paths: ProjectPaths, character: str, records: list[dict]) -> None:
+    """Leave only the accepted shots' parts and records in the store (a killed worker's temporary
+    file, or a part in an older format, would otherwise stay in the DVC output for good)."""
+    kept = {name for r in records for name in (paths.part(character, r["shot"]).name, paths.part(character, r["shot"]).with_suffix(".json").name)}
+    for path in (paths.tables / character / "shots").glob("*"):
+        if path.name not in kept and path.is_file():
+            path.unlink()
 
 
 def summary_from_report(paths: ProjectPaths, summary: IngestSummary) -> IngestSummary | None:

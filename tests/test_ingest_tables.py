@@ -154,6 +154,17 @@ def test_rebuild_from_fresh_rows_writes_the_tables_of_the_parts(tmp_path: Path) 
     assert written[0] == written[2]
 
 
+def test_the_rebuild_leaves_only_the_accepted_shots_parts_in_the_store(tmp_path: Path) -> None:
+    paths, character, outcomes = _three_stored_shots(tmp_path)
+    store = paths.tables / "toy" / "shots"
+    stray = [store / ".sh001.arrow.k2j4.tmp", store / "sh001.parquet"]  # a killed worker's file; an older format
+    for path in stray:
+        path.write_bytes(b"left over")
+    before = sorted(p.name for p in store.iterdir() if p not in stray)
+    rebuild_tables(paths, character, IngestSummary("toy"))
+    assert sorted(p.name for p in store.iterdir()) == before and len(before) == 2 * len(outcomes)
+
+
 def test_the_plan_hashes_only_the_shots_the_last_ingest_saw(tmp_path: Path) -> None:
     root = write_project(tmp_path)
     for i in range(2):
