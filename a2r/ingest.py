@@ -290,7 +290,10 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
 def _prune_parts(paths: ProjectPaths, character: str, records: list[dict]) -> None:
     """Leave only the accepted shots' parts and records in the store (a killed worker's temporary
     file, or a part in an older format, would otherwise stay in the DVC output for good)."""
-    kept = {name for r in records for name in (paths.part(character, r["shot"]).name, paths.part(character, r["shot"]).with_suffix(".json").name)}
+    kept = set()
+    for record in records:
+        part = paths.part(character, record["shot"])
+        kept |= {part.name, part.with_suffix(".json").name}
     for path in (paths.tables / character / "shots").glob("*"):
         if path.name not in kept and path.is_file():
             path.unlink()
