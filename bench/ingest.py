@@ -14,7 +14,9 @@ tangents, real WAV audio) of at least 200,000 controller-frames, then measures i
   on the same server (``prefect_empty_flow_seconds``);
 - from the two flow figures, the flow's cost as a line in the delivery's size (``flow_line``): its
   fixed seconds per run, the marginal rate at which added controller-frames go through, and the
-  smallest delivery that goes through at the goal's rate (none when the marginal rate is below it).
+  smallest delivery that goes through at the goal's rate (none when the marginal rate is below it);
+- ``a2r ingest`` as a user runs it (``cli``): a new process each time, with Python's imports and
+  Prefect's ephemeral server; its first run in a project also creates Prefect's database.
 
 Run: ``python bench/ingest.py [--shots 16] [--frames 500] [--workdir DIR]``.
 """
@@ -25,6 +27,7 @@ import argparse
 import json
 import multiprocessing
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -170,6 +173,17 @@ def flow_line(small: dict, large: dict, goal: float) -> dict:
     return {"fixed_seconds": fixed, "marginal_controller_frames_per_second": marginal, "goal_reached_from_controller_frames": at_goal}
 
 
+def cli_run(root: Path, runs: int = 3) -> dict:
+    """Wall seconds of ``a2r ingest --no-dvc`` in a new process, run after run (tables removed between)."""
+    seconds = []
+    for _ in range(runs):
+        shutil.rmtree(root / "data" / "tables", ignore_errors=True)
+        started = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "a2r", "ingest", "--root", str(root), "--no-dvc"], check=True, capture_output=True)
+        seconds.append(time.perf_counter() - started)
+    return {"first_run_seconds": seconds[0], "seconds_by_run": seconds[1:], "seconds": float(np.median(seconds[1:]))}
+
+
 def empty_flow_seconds(runs: int = 7) -> float:
     """Median run time of a Prefect flow that does nothing: what any flow run costs on this server."""
     from prefect import flow
@@ -206,6 +220,7 @@ def main() -> int:
         "pipeline": pure,
         "pipeline_processes": processes(root),
     }
+    report["cli"] = cli_run(root)
     from prefect.testing.utilities import prefect_test_harness
 
     large = root / "large"
