@@ -177,7 +177,7 @@ def load_registry(directory: str | Path) -> dict[str, Character]:
     """Load every ``<character>.yaml`` of a registry directory, keyed by character name."""
     directory = Path(directory)
     if not directory.is_dir():
-        raise FileNotFoundError(f"{directory}: no such registry directory")
+        raise RegistryError(directory, [Issue(None, "", "no such registry directory (one <character>.yaml per character)")])
     return {path.stem: load_character(path) for path in sorted(directory.glob("*.yaml"))}
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -46,6 +47,9 @@ def test_exit_codes_and_summary(tmp_path):
     (root / "registry" / "toy.yaml").write_text("character: toy\nfps: 24\nbogus: 1\n")
     broken = a2r(root)
     assert broken.returncode == 2 and "toy.yaml:3" in broken.stderr and "Traceback" not in broken.stderr
+    shutil.rmtree(root / "registry")
+    missing = a2r(root)
+    assert missing.returncode == 2 and "no such registry directory" in missing.stderr and "Traceback" not in missing.stderr
 
 
 def test_two_ingests_at_once_end_with_a_consistent_table(tmp_path):

@@ -226,7 +226,7 @@ def test_error_keeps_the_path_as_given(tmp_path, monkeypatch):
 
 
 def test_missing_registry_directory(tmp_path):
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(RegistryError, match="nowhere: no such registry directory"):
         load_registry(tmp_path / "nowhere")
 
 
