@@ -203,9 +203,15 @@ def ingest(root: str = ".", character: str | None = None, shots: str | None = No
 
 
 def run_ingest(root: str | Path = ".", character: str | None = None, shots: str | Path | None = None, record_versions: bool = True) -> list[IngestSummary]:
-    """Run the flow with as many extraction threads as params.yaml asks for."""
+    """Run the flow with as many extraction threads as params.yaml asks for.
+
+    The extraction processes start beside the flow's own start: in the embedded default Prefect
+    first starts its server (seconds), and the processes' start (~2 s here) then costs no wait.
+    """
     paths = ProjectPaths.at(root, shots)
     config = section(load_params(paths.root / "params.yaml"), "ingest", IngestConfig)
+    if config.worker_processes():
+        threading.Thread(target=extraction_pool, args=(config.worker_processes(),), name="start-extraction-processes", daemon=True).start()
     return _ingest_flow(config.workers)(str(paths.root), character, str(paths.shots) if shots is not None else None, record_versions)
 
 
