@@ -23,6 +23,11 @@ from a2r.tangents import TYPE_CODE, Tangent, resolve_many, resolve_tangents
 _SPAN_CURVED, _SPAN_LINEAR, _SPAN_STEP, _SPAN_STEPNEXT = range(4)
 
 
+def _type_codes(in_types: Sequence[Tangent], out_types: Sequence[Tangent]) -> tuple[np.ndarray, np.ndarray]:
+    """Keys' (in, out) tangent types as ``TYPE_CODE`` arrays."""
+    return tuple(np.fromiter(map(TYPE_CODE.__getitem__, types), dtype=np.int8, count=len(types)) for types in (in_types, out_types))
+
+
 class Infinity(StrEnum):
     """How a curve extends before its first and after its last key."""
 
@@ -76,11 +81,10 @@ class Curve:
         kind: CurveKind = CurveKind.UNITLESS,
     ) -> None:
         keys = tuple(keys)
-        in_codes = np.fromiter((TYPE_CODE[k.in_type] for k in keys), dtype=np.int8, count=len(keys))
-        out_codes = np.fromiter((TYPE_CODE[k.out_type] for k in keys), dtype=np.int8, count=len(keys))
         times = np.array([k.time for k in keys], dtype=float)
         values = np.array([k.value for k in keys], dtype=float)
-        self._set(keys, None, times, values, (in_codes, out_codes), weighted, pre_infinity, post_infinity, kind)
+        codes = _type_codes([k.in_type for k in keys], [k.out_type for k in keys])
+        self._set(keys, None, times, values, codes, weighted, pre_infinity, post_infinity, kind)
 
     @classmethod
     def from_columns(
@@ -101,8 +105,7 @@ class Curve:
         if Tangent.FIXED in in_types or Tangent.FIXED in out_types:
             raise ValueError("from_columns takes no fixed tangents: build the Keys with their vectors")
         curve = cls.__new__(cls)
-        codes = (np.fromiter(map(TYPE_CODE.__getitem__, in_types), dtype=np.int8, count=len(in_types)),
-                 np.fromiter(map(TYPE_CODE.__getitem__, out_types), dtype=np.int8, count=len(out_types)))
+        codes = _type_codes(in_types, out_types)
         columns = (in_types, out_types, tan_locked, weight_locked, breakdown)
         curve._set(None, columns, np.array(times, dtype=float), np.array(values, dtype=float), codes, weighted, pre_infinity, post_infinity, kind)
         return curve

@@ -31,7 +31,7 @@ from a2r.extract import ShotOutcome, extract_shot, face_controllers
 from a2r.problems import Problem
 from a2r.rig import Character
 from a2r.shots import Delivery, discover, report_name
-from a2r.tables import Shots, ShotRows, emotion_columns, read_part, table_digest, validation_problems, write_parquet, write_part
+from a2r.tables import ControllerFrames, Shots, ShotRows, emotion_columns, read_part, table_digest, validation_problems, write_parquet, write_part
 
 
 class IngestBusy(RuntimeError):
@@ -317,19 +317,7 @@ def summary_from_report(paths: ProjectPaths, summary: IngestSummary) -> IngestSu
 
 def _empty_frames() -> pyarrow.Table:
     """The long table of a character with no accepted shot."""
-    return ShotRows.of(
-        pd.DataFrame(
-            {
-                "shot": pd.Series(dtype="str"),
-                "frame": pd.Series(dtype=np.int64),
-                "controller": pd.Series(dtype="str"),
-                "value": pd.Series(dtype=np.float64),
-                "is_key": pd.Series(dtype=bool),
-                "in_slope": pd.Series(dtype=np.float64),
-                "out_slope": pd.Series(dtype=np.float64),
-            }
-        )
-    ).table
+    return ShotRows.of(ControllerFrames.empty()).table
 
 
 def quarantine_lines(paths: ProjectPaths, character: str, shot_id: str) -> list[str]:

@@ -31,6 +31,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from itertools import repeat
 from pathlib import Path
@@ -142,25 +143,33 @@ def processes(root: Path) -> dict:
     return {"workers": workers, "controller_frames": summary.controller_frames, "seconds": seconds, "controller_frames_per_second": summary.controller_frames / seconds}
 
 
+def repeated_runs(runs: int, step: Callable[[], object], tables: Path | None = None) -> dict:
+    """Wall seconds of ``step`` run after run (``tables`` removed before each): the first run, which
+    also pays what a process starts once, apart; the median of the others is the figure."""
+    seconds = []
+    for _ in range(runs):
+        if tables is not None:
+            shutil.rmtree(tables, ignore_errors=True)
+        started = time.perf_counter()
+        step()
+        seconds.append(time.perf_counter() - started)
+    return {"first_run_seconds": seconds[0], "seconds_by_run": seconds[1:], "seconds": float(np.median(seconds[1:]))}
+
+
 def flow_run(root: Path, runs: int = 4) -> dict:
     """The real Prefect flow, run several times: the first also starts what a process starts once
     (Prefect's first flow run, the extraction processes); the median of the others is the figure
     (Prefect's SQLite server now and then retries a locked write for about 2 s)."""
     from flows.ingest import run_ingest
 
-    seconds = []
-    for _ in range(runs):
-        shutil.rmtree(root / "data" / "tables", ignore_errors=True)
-        started = time.perf_counter()
-        [summary] = run_ingest(root, "mira", record_versions=False)
-        seconds.append(time.perf_counter() - started)
+    summaries = []
+    timing = repeated_runs(runs, lambda: summaries.extend(run_ingest(root, "mira", record_versions=False)), root / "data" / "tables")
+    controller_frames = summaries[-1].controller_frames
     return {
         "processes": IngestConfig().worker_processes(),
-        "controller_frames": summary.controller_frames,
-        "first_run_seconds": seconds[0],
-        "seconds_by_run": seconds[1:],
-        "seconds": float(np.median(seconds[1:])),
-        "controller_frames_per_second": summary.controller_frames / float(np.median(seconds[1:])),
+        "controller_frames": controller_frames,
+        **timing,
+        "controller_frames_per_second": controller_frames / timing["seconds"],
     }
 
 
@@ -175,13 +184,8 @@ def flow_line(small: dict, large: dict, goal: float) -> dict:
 
 def cli_run(root: Path, runs: int = 3) -> dict:
     """Wall seconds of ``a2r ingest --no-dvc`` in a new process, run after run (tables removed between)."""
-    seconds = []
-    for _ in range(runs):
-        shutil.rmtree(root / "data" / "tables", ignore_errors=True)
-        started = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "a2r", "ingest", "--root", str(root), "--no-dvc"], check=True, capture_output=True)
-        seconds.append(time.perf_counter() - started)
-    return {"first_run_seconds": seconds[0], "seconds_by_run": seconds[1:], "seconds": float(np.median(seconds[1:]))}
+    command = [sys.executable, "-m", "a2r", "ingest", "--root", str(root), "--no-dvc"]
+    return repeated_runs(runs, lambda: subprocess.run(command, check=True, capture_output=True), root / "data" / "tables")
 
 
 def empty_flow_seconds(runs: int = 7) -> float:
@@ -192,12 +196,7 @@ def empty_flow_seconds(runs: int = 7) -> float:
     def empty() -> None:
         return None
 
-    seconds = []
-    for _ in range(runs):
-        started = time.perf_counter()
-        empty()
-        seconds.append(time.perf_counter() - started)
-    return float(np.median(seconds[1:]))
+    return repeated_runs(runs, empty)["seconds"]
 
 
 def main() -> int:

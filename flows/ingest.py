@@ -210,8 +210,8 @@ def run_ingest(root: str | Path = ".", character: str | None = None, shots: str 
     """
     paths = ProjectPaths.at(root, shots)
     config = section(load_params(paths.root / "params.yaml"), "ingest", IngestConfig)
-    if config.worker_processes():
-        threading.Thread(target=extraction_pool, args=(config.worker_processes(),), name="start-extraction-processes", daemon=True).start()
+    if processes := config.worker_processes():
+        threading.Thread(target=extraction_pool, args=(processes,), name="start-extraction-processes", daemon=True).start()
     return _ingest_flow(config.workers)(str(paths.root), character, str(paths.shots) if shots is not None else None, record_versions)
 
 

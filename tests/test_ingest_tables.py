@@ -3,6 +3,7 @@ rebuilt from rows in memory are the tables rebuilt from the stored parts."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -77,7 +78,7 @@ def _frame_major_table() -> pd.DataFrame:
     )
 
 
-def _set(column: str, rows: list[int], value) -> callable:
+def _set(column: str, rows: list[int], value: object) -> Callable[[pd.DataFrame], pd.DataFrame]:
     def change(frames: pd.DataFrame) -> pd.DataFrame:
         frames = frames.copy()
         frames.loc[rows, column] = value
