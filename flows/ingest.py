@@ -175,7 +175,10 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
     return summary
 
 
-@flow(name="ingest")
+# The flow's outputs are the tables it writes; not persisting its return value also spares a
+# request to the server per run (which default result storage to use): 536 -> 521 ms median on the
+# bench delivery (30 interleaved runs each).
+@flow(name="ingest", persist_result=False)
 def ingest(root: str = ".", character: str | None = None, shots: str | None = None, record_versions: bool = True) -> list[IngestSummary]:
     """Ingest the deliveries of one character (or of every character in the registry)."""
     paths = ProjectPaths.at(root, shots)
