@@ -116,6 +116,7 @@ def ingest(
     shots: Annotated[Path | None, typer.Option(help="Deliveries folder (default: data/shots under the project).")] = None,
     root: Annotated[Path, typer.Option(help="Project folder (registry/, params.yaml, data/).")] = Path("."),
     record: Annotated[bool, typer.Option("--dvc/--no-dvc", help="Record the new data versions with DVC.")] = True,
+    rehash: Annotated[bool, typer.Option(help="Read every delivered file again, even those whose size and mtime say unchanged.")] = False,
 ) -> None:
     """Validate delivered shots into the character tables; quarantine bad shots with a report.
 
@@ -141,7 +142,7 @@ def ingest(
 
     from flows.ingest import run_ingest
 
-    summaries = run_ingest(paths.root, character, shots, record)
+    summaries = run_ingest(paths.root, character, shots, record, rehash)
     table = Table(title="ingest")
     for column in ("character", "accepted", "extracted", "skipped", "quarantined", "removed", "dropped controllers", "controller-frames"):
         table.add_column(column, justify="left" if column in ("character", "dropped controllers") else "right")

@@ -8,7 +8,9 @@ flow (extraction of shots in parallel, the rest after). Layout under the project
   IPC) and per-shot record, kept so an unchanged shot is never extracted again;
 - ``data/tables/<character>.parquet``, ``<character>.shots.parquet``, ``<character>.report.json``:
   the character's tables (unkeyed controllers dropped) and what went into them;
-- ``data/quarantine/<character>/<shot>.json``: every rejected shot with each problem found.
+- ``data/quarantine/<character>/<shot>.json``: every rejected shot with each problem found;
+- ``.a2r/stat-cache/<character>.json``: local, untracked: the shots' content hashes by their files'
+  stats, so unchanged shots are not read again (``a2r.statcache``).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from __future__ import annotations
 import json
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +33,7 @@ from a2r.extract import ShotOutcome, extract_shot, face_controllers
 from a2r.problems import Problem
 from a2r.rig import Character
 from a2r.shots import Delivery, discover, report_name
+from a2r.statcache import FileStats, StatCache
 from a2r.tables import ControllerFrames, Shots, ShotRows, emotion_columns, read_part, table_digest, validation_problems, write_parquet, write_part
 
 
@@ -78,6 +81,9 @@ class ProjectPaths:
     def lock(self, character: str) -> Path:
         return self.root / ".a2r" / "locks" / f"ingest-{character}.lock"
 
+    def stat_cache(self, character: str) -> Path:
+        return self.root / ".a2r" / "stat-cache" / f"{character}.json"
+
 
 @contextmanager
 def character_lock(paths: ProjectPaths, character: str, timeout_s: float) -> Iterator[None]:
@@ -100,6 +106,7 @@ class IngestPlan:
     unchanged: list[Delivery]
     unchanged_quarantined: list[Delivery]
     removed: list[str]
+    stats: dict[str, FileStats | None] = field(default_factory=dict)  # by shot id, taken before any read
 
 
 def _stored_hash(path: Path) -> tuple[str | None, str | None]:
@@ -111,16 +118,20 @@ def _stored_hash(path: Path) -> tuple[str | None, str | None]:
     return record.get("shot"), record.get("content_sha256")
 
 
-def plan_ingest(paths: ProjectPaths, character: str) -> IngestPlan:
+def plan_ingest(paths: ProjectPaths, character: str, rehash: bool = False) -> IngestPlan:
     """Compare the deliveries' content hashes with what the last ingest stored.
 
-    Only shots the last ingest saw are hashed here: a new shot is extracted whatever its hash, and
-    is hashed where it is extracted (on the worker processes).
+    Only shots the last ingest saw are hashed here, and only those whose files changed since they
+    were last hashed (by size, mtime and inode; ``rehash`` reads them all): a new shot is
+    extracted whatever its hash, and is hashed where it is extracted (on the worker processes).
     """
     accepted = dict(_stored_hash(p) for p in (paths.tables / character / "shots").glob("*.json"))
     quarantined = dict(_stored_hash(p) for p in (paths.quarantine / character).glob("*.json"))
     seen = accepted.keys() | quarantined.keys()
-    deliveries = [d.hashed() if d.shot_id in seen else d for d in discover(paths.shots / character, character, hashed=False)]
+    found = discover(paths.shots / character, character, hashed=False)
+    stats = {d.shot_id: FileStats.of(d) for d in found}  # before anything reads the files
+    cache = StatCache(paths.stat_cache(character)) if rehash else StatCache.load(paths.stat_cache(character))
+    deliveries = [_hashed(d, cache.content_hash(d.shot_id, stats[d.shot_id])) if d.shot_id in seen else d for d in found]
     extract, unchanged, unchanged_bad = [], [], []
     for d in deliveries:
         if d.content_sha256 is None:
@@ -133,7 +144,18 @@ def plan_ingest(paths: ProjectPaths, character: str) -> IngestPlan:
             extract.append(d)
     present = {d.shot_id for d in deliveries}
     removed = sorted((set(accepted) | set(quarantined)) - present - {None})
-    return IngestPlan(character, extract, unchanged, unchanged_bad, removed)
+    return IngestPlan(character, extract, unchanged, unchanged_bad, removed, stats)
+
+
+def _hashed(delivery: Delivery, remembered: str | None) -> Delivery:
+    return replace(delivery, content_sha256=remembered) if remembered is not None else delivery.hashed()
+
+
+def remember_hashes(paths: ProjectPaths, plan: IngestPlan, extracted: list[Delivery]) -> None:
+    """Keep the content hash of every shot this ingest saw whole (unchanged, or ``extracted`` now)
+    for the next plan; a shot with a problem in its files (layout, unreadable) is hashed again next time."""
+    known = [d for d in plan.unchanged + plan.unchanged_quarantined + extracted if d.ok and d.content_sha256 is not None]
+    StatCache(paths.stat_cache(plan.character)).save({d.shot_id: (plan.stats[d.shot_id], d.content_sha256) for d in known if plan.stats.get(d.shot_id)})
 
 
 def quarantine_document(character: str, outcome: ShotOutcome) -> dict:

@@ -16,7 +16,9 @@ tangents, real WAV audio) of at least 200,000 controller-frames, then measures i
   fixed seconds per run, the marginal rate at which added controller-frames go through, and the
   smallest delivery that goes through at the goal's rate (none when the marginal rate is below it);
 - ``a2r ingest`` as a user runs it (``cli``): a new process each time, with Python's imports and
-  Prefect's ephemeral server; its first run in a project also creates Prefect's database.
+  Prefect's ephemeral server; its first run in a project also creates Prefect's database;
+- planning an ingest with nothing new on the larger delivery (``plan_unchanged``): shots known by
+  their files' stats (the stat cache) against reading and hashing every file (``--rehash``).
 
 Run: ``python bench/ingest.py [--shots 16] [--frames 500] [--workdir DIR]``.
 """
@@ -46,7 +48,7 @@ from a2r.curves import Clip, Curve, Key, Tangent
 from a2r.env import use_embedded_defaults
 from a2r.extract import controller_frames, extract_shot, face_controllers, frame_range
 from a2r.formats import read_curves, write_curves
-from a2r.ingest import IngestSummary, ProjectPaths, extract_and_store, plan_ingest, rebuild_tables, store_outcome
+from a2r.ingest import IngestSummary, ProjectPaths, extract_and_store, plan_ingest, rebuild_tables, remember_hashes, store_outcome
 from a2r.rig import load_character
 from a2r.shots import load_shot_spec
 from a2r.tables import ControllerFrames, ShotRows, validation_problems, write_parquet
@@ -199,6 +201,22 @@ def empty_flow_seconds(runs: int = 7) -> float:
     return repeated_runs(runs, empty)["seconds"]
 
 
+def plan_unchanged(root: Path, runs: int = 6) -> dict:
+    """Seconds to plan an ingest that finds nothing new, with the stat cache and with ``rehash``."""
+    paths = ProjectPaths.at(root)
+    remember_hashes(paths, plan_ingest(paths, "mira", rehash=True), [])
+    cached = repeated_runs(runs, lambda: plan_ingest(paths, "mira"))["seconds"]
+    rehashed = repeated_runs(runs, lambda: plan_ingest(paths, "mira", rehash=True))["seconds"]
+    files = [p for p in (paths.shots / "mira").rglob("*") if p.is_file()]
+    return {
+        "shots": len(plan_ingest(paths, "mira").unchanged),
+        "bytes": sum(p.stat().st_size for p in files),
+        "seconds": cached,
+        "rehash_seconds": rehashed,
+        "speedup": rehashed / cached,
+    }
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--shots", type=int, default=16)
@@ -230,6 +248,7 @@ def main() -> int:
         report["prefect_empty_flow_seconds"] = empty_flow_seconds()
     report["goal_controller_frames_per_second"] = GOAL
     report["flow_line"] = flow_line(report["flow"], report["flow_large"], GOAL)
+    report["plan_unchanged"] = plan_unchanged(large)
     json.dump(report, sys.stdout, indent=1)
     sys.stdout.write("\n")
     if args.workdir is None:

@@ -34,6 +34,7 @@ from a2r.ingest import (
     forget_shot,
     plan_ingest,
     rebuild_tables,
+    remember_hashes,
     store_crash,
     summary_from_report,
 )
@@ -141,24 +142,26 @@ def record(paths: ProjectPaths, timeout_s: float) -> list[str]:
     return record_ingest(paths.root, paths.shots, timeout_s)
 
 
-def ingest_character(paths: ProjectPaths, character: Character, config: IngestConfig) -> IngestSummary:
+def ingest_character(paths: ProjectPaths, character: Character, config: IngestConfig, rehash: bool = False) -> IngestSummary:
     """One character, under its lock: only new or changed shots are extracted."""
     name = character.character
     logger = get_run_logger()
     with character_lock(paths, name, config.lock_timeout_s):
-        plan = plan_ingest(paths, name)
+        plan = plan_ingest(paths, name, rehash)
         summary = IngestSummary(name, skipped=[d.shot_id for d in plan.unchanged + plan.unchanged_quarantined], removed=plan.removed)
         # One shot is quicker done here than shipped to a worker process and back.
         processes = config.worker_processes() if len(plan.extract) > 1 else 0
         # The worker processes share out every batch's shots; threads in this process need a batch each.
         batches = shot_batches(plan.extract, config.shots_per_task, 1 if processes else config.workers)
         fresh = {}  # rows of the shots accepted now, handed to the rebuild rather than read back
+        extracted = []
         with progress_bar(len(plan.extract), f"extract {name}") as advance:
             # quote: Prefect would otherwise walk every delivery and the rig looking for futures.
             futures = [extract.submit(paths, quote(batch), quote(character), config, processes, advance) for batch in batches]
             for future in prefect_completed(futures):
                 for outcome in future.result():
                     summary.add(outcome)
+                    extracted.append(outcome.delivery)
                     if outcome.accepted:
                         fresh[outcome.delivery.shot_id] = outcome.rows
                     else:
@@ -172,6 +175,7 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
             rebuild_tables(paths, character, summary, fresh)
             logger.info("rebuilt the tables of %s: %d shots, %d controller-frames", name, len(summary.accepted), summary.controller_frames)
         summary.collect_quarantine(paths, plan)
+        remember_hashes(paths, plan, extracted)
     return summary
 
 
@@ -179,13 +183,17 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
 # request to the server per run (which default result storage to use): 536 -> 521 ms median on the
 # bench delivery (30 interleaved runs each).
 @flow(name="ingest", persist_result=False)
-def ingest(root: str = ".", character: str | None = None, shots: str | None = None, record_versions: bool = True) -> list[IngestSummary]:
-    """Ingest the deliveries of one character (or of every character in the registry)."""
+def ingest(root: str = ".", character: str | None = None, shots: str | None = None, record_versions: bool = True, rehash: bool = False) -> list[IngestSummary]:
+    """Ingest the deliveries of one character (or of every character in the registry).
+
+    ``rehash`` reads every delivered file again, even those whose size, mtime and inode say
+    they are unchanged since the last ingest.
+    """
     paths = ProjectPaths.at(root, shots)
     config = section(load_params(paths.root / "params.yaml"), "ingest", IngestConfig)
     registry = load_registry(paths.registry)
     names = [character] if character else sorted(n for n in registry if (paths.shots / n).is_dir())
-    summaries = [ingest_character(paths, registry[n], config) for n in names]
+    summaries = [ingest_character(paths, registry[n], config, rehash) for n in names]
     if record_versions:
         for line in record(paths, config.lock_timeout_s):
             get_run_logger().info(line)
@@ -205,7 +213,9 @@ def ingest(root: str = ".", character: str | None = None, shots: str | None = No
     return summaries
 
 
-def run_ingest(root: str | Path = ".", character: str | None = None, shots: str | Path | None = None, record_versions: bool = True) -> list[IngestSummary]:
+def run_ingest(
+    root: str | Path = ".", character: str | None = None, shots: str | Path | None = None, record_versions: bool = True, rehash: bool = False
+) -> list[IngestSummary]:
     """Run the flow with as many extraction threads as params.yaml asks for.
 
     The extraction processes start beside the flow's own start: in the embedded default Prefect
@@ -215,7 +225,7 @@ def run_ingest(root: str | Path = ".", character: str | None = None, shots: str 
     config = section(load_params(paths.root / "params.yaml"), "ingest", IngestConfig)
     if processes := config.worker_processes():
         threading.Thread(target=extraction_pool, args=(processes,), name="start-extraction-processes", daemon=True).start()
-    return _ingest_flow(config.workers)(str(paths.root), character, str(paths.shots) if shots is not None else None, record_versions)
+    return _ingest_flow(config.workers)(str(paths.root), character, str(paths.shots) if shots is not None else None, record_versions, rehash)
 
 
 @cache

@@ -8,6 +8,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -91,6 +92,26 @@ def write_shot(
     write_audio(folder / "audio.wav", n_frames / fps + 0.1, seed=seed)
     (folder / "shot.yaml").write_text(yaml.safe_dump({"emotion": emotion}))
     return folder
+
+
+def settle(folder: Path, seconds_ago: float = 3600.0) -> None:
+    """Date every file under ``folder`` back, like deliveries that have sat on disk a while."""
+    then = time.time_ns() - int(seconds_ago * 1e9)
+    for path in folder.rglob("*"):
+        if path.is_file():
+            os.utime(path, ns=(then, then))
+
+
+def edit_keeping_stats(path: Path) -> None:
+    """Change one byte of ``path`` in place and put its mtime back: the same size, inode and mtime
+    with other bytes, which only hashing sees (near the end: the last audio sample of a WAV)."""
+    info = path.stat()
+    with open(path, "r+b") as handle:
+        handle.seek(-2, os.SEEK_END)
+        byte = handle.read(1)[0]
+        handle.seek(-2, os.SEEK_END)
+        handle.write(bytes([byte ^ 1]))
+    os.utime(path, ns=(info.st_atime_ns, info.st_mtime_ns))
 
 
 def run(*cmd: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from a2r.ingest import ProjectPaths
-from tests.deliveries import dvc_project, write_project, write_shot
+from tests.deliveries import dvc_project, edit_keeping_stats, settle, write_project, write_shot
 
 pytestmark = pytest.mark.integration
 
@@ -50,6 +50,20 @@ def test_exit_codes_and_summary(tmp_path):
     shutil.rmtree(root / "registry")
     missing = a2r(root)
     assert missing.returncode == 2 and "no such registry directory" in missing.stderr and "Traceback" not in missing.stderr
+
+
+def test_rehash_reads_files_whose_size_and_mtime_say_unchanged(tmp_path):
+    root = write_project(tmp_path / "show")
+    audio = write_shot(root, "sh010", seed=1) / "audio.wav"
+    settle(root / "data" / "shots")
+    assert a2r(root, "--no-dvc").returncode == 0
+    shots_table = ProjectPaths.at(root).shots_table("toy")
+    before = pd.read_parquet(shots_table)["audio_sha256"].tolist()
+    edit_keeping_stats(audio)
+    rehashed = a2r(root, "--no-dvc", "--rehash")
+    assert rehashed.returncode == 0, rehashed.stderr
+    after = pd.read_parquet(shots_table)["audio_sha256"].tolist()
+    assert after != before and len(after) == 1
 
 
 def test_two_ingests_at_once_end_with_a_consistent_table(tmp_path):

@@ -21,7 +21,7 @@ from a2r.config import IngestConfig
 from a2r.formats import read_curves
 from a2r.ingest import ProjectPaths, plan_ingest, store_crash
 from a2r.rig import load_character
-from tests.deliveries import KEYED, dvc_project, extract_or_die, run, write_shot
+from tests.deliveries import KEYED, dvc_project, edit_keeping_stats, extract_or_die, run, settle, write_shot
 
 pytestmark = pytest.mark.integration
 
@@ -97,6 +97,18 @@ def test_ingest_versions_the_data_and_only_redoes_what_changed(project, prefect_
     for name, table in expected.items():
         pd.testing.assert_frame_equal(pd.read_parquet(paths.tables / name), table)
     assert dvc_status(project) == {}
+
+
+def test_the_flow_skips_shots_whose_files_look_unchanged_unless_asked_to_rehash(project, prefect_harness):
+    from flows.ingest import ingest
+
+    settle(project / "data" / "shots")
+    ingest(root=str(project), record_versions=False)
+    edit_keeping_stats(project / "data" / "shots" / "toy" / "sh010" / "audio.wav")
+    [trusted] = ingest(root=str(project), record_versions=False)
+    assert trusted.extracted == [] and sorted(trusted.skipped) == ["sh010", "sh020", "sh030"]
+    [reread] = ingest(root=str(project), record_versions=False, rehash=True)
+    assert reread.extracted == ["sh010"] and reread.changed == ["sh010"]
 
 
 def test_ingest_emits_an_event_for_the_changed_character(project, prefect_harness):
