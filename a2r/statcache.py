@@ -75,10 +75,10 @@ class StatCache:
         entry = self.entries.get(shot_id)
         if stats is None or not isinstance(entry, dict):
             return None
-        if entry.get("folder") != stats.folder or entry.get("files") != stats.files:
+        taken, digest = entry.get("taken_ns"), entry.get("content_sha256")
+        if entry.get("folder") != stats.folder or entry.get("files") != stats.files or not isinstance(taken, int) or not isinstance(digest, str):
             return None
-        remembered = FileStats(stats.folder, stats.files, entry.get("taken_ns", 0))
-        return entry.get("content_sha256") if remembered.settled() else None
+        return digest if FileStats(stats.folder, stats.files, taken).settled() else None
 
     def save(self, hashes: Mapping[str, tuple[FileStats, str]]) -> None:
         """Remember exactly these shots (shot id -> stats taken before hashing, content hash), atomically."""

@@ -93,7 +93,10 @@ def test_an_unreadable_or_foreign_cache_means_hashing_everything(tmp_path):
     paths = project(tmp_path)
     ingest(paths)
     edit_keeping_stats(paths.shots / "toy" / "sh000" / "audio.wav")
-    for junk in ("{not json", '{"format": "a2r.stat-cache/0", "shots": {}}', '{"format": "a2r.stat-cache/1", "shots": []}'):
+    entry = json.loads(paths.stat_cache("toy").read_text())["shots"]["sh000"]
+    junks = ["{not json", '{"format": "a2r.stat-cache/0", "shots": {}}', '{"format": "a2r.stat-cache/1", "shots": []}']
+    junks += [json.dumps({"format": "a2r.stat-cache/1", "shots": {"sh000": {**entry, key: "soon"}}}) for key in ("taken_ns", "content_sha256")]
+    for junk in junks:
         paths.stat_cache("toy").write_text(junk)
         plan = plan_ingest(paths, "toy")
         assert extracted(plan) == ["sh000"] and len(plan.unchanged) == 2
