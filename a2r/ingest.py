@@ -275,7 +275,7 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
     for column in ("shot", "audio_path", "audio_sha256", "curves_path", "content_sha256"):
         shots[column] = shots[column].astype("str")
     problems = validation_problems(shots, Shots)
-    if problems:  # every record was validated when its shot was accepted: this is a bug, not bad data
+    if problems:  # extraction made every record from checked inputs: this is a bug, not bad data
         raise RuntimeError(f"per-shot table of {name!r} fails validation: {'; '.join(map(str, problems[:5]))}")
 
     fresh = fresh or {}
