@@ -1,7 +1,8 @@
 """The ``ingest`` flow: wiring of ``a2r.ingest`` into Prefect tasks.
 
 Per character: lock -> plan -> extract and store changed shots (concurrent tasks) -> rebuild
-tables (in the flow) -> record with DVC -> emit ``a2r.shots.ingested``. Extraction is CPU-bound
+tables (in the flow) -> remember the shots' hashes (stat cache); then record with DVC -> emit
+``a2r.shots.ingested``. Extraction is CPU-bound
 Python, so each task hands its batch of shots to worker processes (threads would share one core).
 """
 
