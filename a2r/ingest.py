@@ -106,7 +106,7 @@ class IngestPlan:
     unchanged: list[Delivery]
     unchanged_quarantined: list[Delivery]
     removed: list[str]
-    stats: dict[str, FileStats | None] = field(default_factory=dict)  # by shot id, taken before any read
+    stats: dict[str, FileStats | None]  # by shot id, taken before any read
 
 
 def _stored_hash(path: Path) -> tuple[str | None, str | None]:

@@ -47,10 +47,6 @@ class FileStats:
             files[path.name] = [info.st_size, info.st_mtime_ns, info.st_ino]
         return cls(str(delivery.folder), files, taken)
 
-    def settled(self) -> bool:
-        """Whether every file was last written well before it was looked at (see ``RACY_NS``)."""
-        return all(mtime < self.taken_ns - RACY_NS for _, mtime, _ in self.files.values())
-
 
 class StatCache:
     """The remembered content hash of each shot of one character, by its files' stats."""
@@ -78,7 +74,8 @@ class StatCache:
         taken, digest = entry.get("taken_ns"), entry.get("content_sha256")
         if entry.get("folder") != stats.folder or entry.get("files") != stats.files or not isinstance(taken, int) or not isinstance(digest, str):
             return None
-        return digest if FileStats(stats.folder, stats.files, taken).settled() else None
+        # Trusted only if every file was last written well before it was looked at (see RACY_NS).
+        return digest if all(mtime < taken - RACY_NS for _, mtime, _ in stats.files.values()) else None
 
     def save(self, hashes: Mapping[str, tuple[FileStats, str]]) -> None:
         """Remember exactly these shots (shot id -> stats taken before hashing, content hash), atomically."""

@@ -2,8 +2,8 @@
 
 Per character: lock -> plan -> extract and store changed shots (concurrent tasks) -> rebuild
 tables (in the flow) -> remember the shots' hashes (stat cache); then record with DVC -> emit
-``a2r.shots.ingested``. Extraction is CPU-bound
-Python, so each task hands its batch of shots to worker processes (threads would share one core).
+``a2r.shots.ingested``. Extraction is CPU-bound Python, so each task hands its batch of shots to
+worker processes (threads would share one core).
 """
 
 from __future__ import annotations
