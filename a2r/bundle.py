@@ -2,9 +2,10 @@
 
 On disk a bundle is ``bundle.json`` (format version, character, region, ordered controllers and
 their ranges, emotions, fps, feature settings and mel normalisation, net sizes, key thresholds,
-lip contacts, data digest) and ``weights.safetensors`` (the tensors of the three nets, prefixed ``cvae.``,
-``audionet.``, ``keynet.``). Loading builds the nets from the JSON and fills them from the
-safetensors file; nothing is unpickled.
+lip contacts, data digest, the names of the shots it trained and validated on) and
+``weights.safetensors`` (the tensors of the three nets, prefixed ``cvae.``, ``audionet.``,
+``keynet.``). Loading builds the nets from the JSON and fills them from the safetensors file;
+nothing is unpickled.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from a2r.keys import Contact, KeyConfig, fit_slopes, keyed_curve, make_contacts,
 from a2r.nets.audionet import AudioNet, AudioNetConfig
 from a2r.nets.cvae import CVAE, CVAEConfig
 from a2r.nets.keynet import KeyNet, KeyNetConfig
+from a2r.split import Split
 
 FORMAT = "a2r.bundle/1"
 
@@ -64,6 +66,7 @@ class RegionModel:
     audionet: AudioNet
     keynet: KeyNet
     contact: Contact | None = None  # regions with a lip closure controller
+    split: Split | None = None  # the shots the nets trained and validated on (None in bundles from before it was kept)
 
     def latent(self, windows: np.ndarray) -> torch.Tensor:
         """(n_mels, cols) normalised windows of one shot -> (T, latent) AudioNet latents."""
@@ -106,6 +109,7 @@ class RegionModel:
             "thresholds": [float(t) if np.isfinite(t) else None for t in self.thresholds],
             "table_digest": self.table_digest,
             "contact": self.contact.model_dump() if self.contact is not None else None,
+            "split": self.split.model_dump(mode="json") if self.split is not None else None,
             "nets": {"cvae": self.cvae.config.model_dump(), "audionet": self.audionet.config.model_dump(), "keynet": self.keynet.config.model_dump()},
         }
 
@@ -140,4 +144,5 @@ class RegionModel:
             meta["character"], meta["region"], meta["fps"], meta["controllers"], np.array(meta["ranges"]), meta["emotions"], features,
             MelStats.from_json(meta["mel_stats"]), meta["smooth_sigma"], KeyConfig(**meta["keys"]), thresholds, meta["table_digest"],
             cvae, audionet, keynet, Contact(**meta["contact"]) if meta.get("contact") else None,
+            Split(**meta["split"]) if meta.get("split") else None,
         )

@@ -8,7 +8,6 @@ share of the others, chosen by a hash of their name, is the validation split for
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +19,7 @@ from a2r.audio import FeatureCache, FeatureConfig, MelStats, shot_windows
 from a2r.ingest import ProjectPaths
 from a2r.progress import track
 from a2r.rig import Character, Region
+from a2r.split import Split
 from a2r.tables import emotion_columns
 
 
@@ -63,6 +63,7 @@ class RegionData:
     test: list[ShotData]
     mel_stats: MelStats
     table_digest: str
+    split: Split  # how the shots were placed: by hash when training, a trained model's own when re-evaluating
 
     @property
     def n_controllers(self) -> int:
@@ -81,16 +82,6 @@ def closure_of(data: RegionData, region: Region) -> tuple[int, float] | None:
     return data.controllers.index(region.closure.controller), region.closure.closed_above
 
 
-def validation_shots(names: list[str], share: float) -> set[str]:
-    """A pseudo-random but stable validation split: the ``share`` of shots with the lowest name hashes.
-
-    At least one shot, and never all of them: early stopping needs both sides.
-    """
-    ranked = sorted(names, key=lambda n: hashlib.sha256(n.encode()).hexdigest())
-    count = min(max(1, round(share * len(names))), len(names) - 1)
-    return set(ranked[:count])
-
-
 def _pivot(rows: pd.DataFrame, column: str, n_controllers: int, n_frames: int) -> np.ndarray:
     """(T, K) of one column of a shot's long rows, sorted by controller then frame: one block per controller."""
     return rows[column].to_numpy().reshape(n_controllers, n_frames).T
@@ -103,12 +94,20 @@ def _read_phones(path: Path, offset_s: float) -> list[tuple[float, float, str]]:
 
 
 def load_region(
-    paths: ProjectPaths, character: Character, region: str, features: FeatureConfig, val_share: float, cache: FeatureCache, mel_stats: MelStats | None = None
+    paths: ProjectPaths,
+    character: Character,
+    region: str,
+    features: FeatureConfig,
+    val_share: float,
+    cache: FeatureCache,
+    mel_stats: MelStats | None = None,
+    split: Split | None = None,
 ) -> RegionData:
     """Read a character's tables and the region's shots; compute (or reuse) their features.
 
-    Mels are normalised with ``mel_stats`` when given (a trained model's own), else with
-    statistics measured on this split's training shots.
+    The shots not held out are split as ``split`` says (a trained model's own: shots delivered
+    since are left out), else by ``val_share``. Mels are normalised with ``mel_stats`` when given
+    (a trained model's own), else with statistics measured on the training shots.
     """
     name = character.character
     frames_path, shots_path = paths.frames_table(name), paths.shots_table(name)
@@ -130,8 +129,12 @@ def load_region(
     by_shot = dict(tuple(frames.groupby("shot", sort=False)))
 
     data: dict[str, list[ShotData]] = {"train": [], "val": [], "test": []}
-    val = validation_shots(shots.loc[~shots["holdout"], "shot"].tolist(), val_share)
+    split = split or Split.by_hash(shots.loc[~shots["holdout"], "shot"].tolist(), val_share)
     for shot in track(shots.itertuples(index=False), len(shots), f"features {name} {region}"):
+        # A shot the split names keeps its side even if marked held out since: a model is never scored on a shot it trained on.
+        role = split.role(shot.shot) or ("test" if shot.holdout else None)
+        if role is None:
+            continue
         rows = by_shot[shot.shot]
         n = int(shot.n_frames)
         spectrogram = cache.spectrogram(paths.shots / name / shot.audio_path, shot.audio_sha256, character.fps, features)
@@ -151,8 +154,7 @@ def load_region(
             phones=phones,
             offset_s=float(shot.audio_offset_s),
         )
-        split = "test" if shot.holdout else "val" if shot.shot in val else "train"
-        data[split].append(item)
+        data[role].append(item)
     if not data["train"] or not data["val"]:
         raise DataError(f"{name}: {len(data['train'])} training and {len(data['val'])} validation shots; need at least one of each")
 
@@ -160,4 +162,4 @@ def load_region(
     for shot in data["train"] + data["val"] + data["test"]:
         shot.windows = stats.apply(shot.windows)
     report = json.loads(paths.report(name).read_text(encoding="utf-8"))
-    return RegionData(name, region, character.fps, controllers, ranges, list(character.emotions), features, data["train"], data["val"], data["test"], stats, report["table_digest"])
+    return RegionData(name, region, character.fps, controllers, ranges, list(character.emotions), features, data["train"], data["val"], data["test"], stats, report["table_digest"], split)

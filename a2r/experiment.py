@@ -135,7 +135,7 @@ def assemble(data: RegionData, region: Region, settings: Settings, cvae: CVAE, a
     thresholds = key_thresholds(keynet, data, settings.keying)
     model = RegionModel(
         data.character, data.region, data.fps, data.controllers, data.ranges, data.emotions, data.features, data.mel_stats,
-        region.smooth_sigma, settings.keying, thresholds, data.table_digest, cvae, audionet, keynet,
+        region.smooth_sigma, settings.keying, thresholds, data.table_digest, cvae, audionet, keynet, split=data.split,
     )
     closure = closure_of(data, region)
     if closure is not None:
@@ -164,6 +164,8 @@ def write_plots(model: RegionModel, results: list[ShotResult], histories: list[H
 def reevaluate(root: Path, rig: Character, region: str, settings: Settings) -> dict:
     """Score a region's saved bundle on today's held-out shots: metrics file, plots, and its MLflow run.
 
+    The baselines are measured on the shots the bundle trained on, not on shots delivered since.
+
     FileNotFoundError when the region has no bundle; the training time is kept from the last
     metrics file.
     """
@@ -171,7 +173,7 @@ def reevaluate(root: Path, rig: Character, region: str, settings: Settings) -> d
     if not (paths.bundle / "bundle.json").is_file():
         raise FileNotFoundError(f"{paths.bundle}: no trained model; run `a2r train {rig.character} --region {region}`")
     model = RegionModel.load(paths.bundle)
-    data = load_region(ProjectPaths.at(root), rig, region, model.features, settings.train.val_share, feature_cache(root), model.mel_stats)
+    data = load_region(ProjectPaths.at(root), rig, region, model.features, settings.train.val_share, feature_cache(root), model.mel_stats, model.split)
     trained = json.loads(paths.metrics.read_text(encoding="utf-8")).get("train_seconds") if paths.metrics.is_file() else None
     metrics, results = evaluate(model, data, rig.regions[region], settings.reduce_tolerance, trained)
     write_metrics(paths.metrics, metrics)

@@ -32,7 +32,6 @@ from pathlib import Path
 import numpy as np
 
 from a2r.curves import Clip
-from a2r.dataset import validation_shots
 from a2r.demo.animator import animate
 from a2r.demo.show import generate_show
 from a2r.evaluation import rmse
@@ -41,6 +40,7 @@ from a2r.extract import controller_frames, face_controllers, frame_range
 from a2r.formats import read_curves
 from a2r.rig import Character, load_registry
 from a2r.shots import ShotSpec, load_shot_spec
+from a2r.split import validation_shots
 
 HERE = Path(__file__).resolve().parent
 TARGET_SHARE = 0.4  # issue 5: value_rmse at most 0.4 x baseline_mean_rmse on the mouth

@@ -14,6 +14,7 @@ from a2r.nets.audionet import AudioNet, AudioNetConfig
 from a2r.nets.cvae import CVAE, CVAEConfig
 from a2r.nets.frontend import AudioFrontEnd
 from a2r.nets.keynet import KeyNet, KeyNetConfig
+from a2r.split import Split
 from a2r.training import Checkpoints, TrainConfig, chunks, closure_weights, collate, slope_targets, train_cvae, train_keynet
 
 FEATURES = FeatureConfig(n_mels=8, window_frames=6)
@@ -74,7 +75,8 @@ def toy_region(n_shots: int = 6, n_frames: int = 30, seed: int = 0) -> RegionDat
         slopes = np.where(is_key, 0.1, np.nan).astype(np.float32)
         shots.append(ShotData(f"s{i}", 1, np.eye(3, dtype=np.float32)[i % 3], windows, values, is_key, slopes, slopes))
     stats = MelStats(np.zeros(FEATURES.n_mels, np.float32), np.ones(FEATURES.n_mels, np.float32))
-    return RegionData("toy", "mouth", 24.0, ["a.x", "b.y"], np.array([[0.0, 1.0]] * 2), ["n", "h", "s"], FEATURES, shots[:-2], shots[-2:-1], shots[-1:], stats, "digest")
+    split = Split(train=tuple(s.name for s in shots[:-2]), val=(shots[-2].name,))
+    return RegionData("toy", "mouth", 24.0, ["a.x", "b.y"], np.array([[0.0, 1.0]] * 2), ["n", "h", "s"], FEATURES, shots[:-2], shots[-2:-1], shots[-1:], stats, "digest", split)
 
 
 def test_chunks_cover_every_frame_once():

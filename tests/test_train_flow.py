@@ -133,6 +133,41 @@ def test_a2r_evaluate_rescores_the_bundle_and_logs_to_its_run(trained, monkeypat
     assert sorted(m.step for m in history) == [0, 1]
 
 
+def test_the_bundle_keeps_its_split_and_a_reevaluation_scores_on_it(trained, tmp_path, monkeypatch):
+    """Shots delivered after training stay out of the baselines; a shot it trained on, marked held
+    out since, still counts as training and is not scored."""
+    import shutil
+
+    import pandas as pd
+
+    from a2r.experiment import Settings, reevaluate
+    from a2r.ingest import ProjectPaths
+    from a2r.rig import load_registry
+
+    source, _, state = trained
+    root = Path(shutil.copytree(source, tmp_path / "show"))
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{(root / 'mlflow.db').as_posix()}")
+    bundle = RunPaths(root, "mira", "mouth").bundle
+    split = RegionModel.load(bundle).split
+    assert split is not None and split.train and split.val and not set(split.train) & set(split.val)
+    shots = pd.read_parquet(ProjectPaths.at(root).shots_table("mira")).set_index("shot")
+    assert state.result().metrics["n_train_frames"] == shots.loc[list(split.train), "n_frames"].sum()
+
+    # As if the first training shot were delivered after the training, and the second marked held out since.
+    unseen, trained_on = split.train[0], split.train[1]
+    config = json.loads((bundle / "bundle.json").read_text())
+    config["split"]["train"] = [n for n in config["split"]["train"] if n != unseen]
+    (bundle / "bundle.json").write_text(json.dumps(config))
+    shots.loc[trained_on, "holdout"] = True
+    shots.reset_index().to_parquet(ProjectPaths.at(root).shots_table("mira"), index=False)
+
+    rig = load_registry(root / "registry")["mira"]
+    metrics = reevaluate(root, rig, "mouth", Settings.from_params(root))
+    assert metrics["n_train_frames"] == state.result().metrics["n_train_frames"] - shots.loc[unseen, "n_frames"]
+    assert metrics["n_test_shots"] == state.result().metrics["n_test_shots"]  # not the shot it trained on
+    assert metrics["n_val_frames"] == state.result().metrics["n_val_frames"]
+
+
 def test_a2r_evaluate_names_what_is_missing(trained, tmp_path):
     from typer.testing import CliRunner
 
