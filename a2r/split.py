@@ -1,8 +1,9 @@
 """Which shots a region's nets train on, which they validate on (early stopping), by name.
 
-Held-out shots (``holdout: true`` in their shot.yaml) are the test split and never appear here.
-A training run draws the validation shots by a hash of their names; its bundle keeps the
-``Split`` it used, so a later evaluation measures the baselines on the shots the model saw.
+Held-out shots (``holdout: true`` in their shot.yaml) are the test split; a split names only the
+shots that were not held out when it was made. A training run draws the validation shots by a
+hash of their names; its bundle keeps the ``Split`` it used, so a later evaluation measures the
+baselines on the shots the model saw.
 """
 
 from __future__ import annotations
