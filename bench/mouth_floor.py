@@ -23,13 +23,13 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import shutil
 import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from a2r.curves import Clip
 from a2r.demo.animator import animate
@@ -38,9 +38,11 @@ from a2r.evaluation import rmse
 from a2r.experiment import Settings
 from a2r.extract import controller_frames, face_controllers, frame_range
 from a2r.formats import read_curves
+from a2r.ingest import unkeyed_controllers
 from a2r.rig import Character, load_registry
 from a2r.shots import ShotSpec, load_shot_spec
 from a2r.split import validation_shots
+from a2r.tables import ShotRows
 
 HERE = Path(__file__).resolve().parent
 TARGET_SHARE = 0.4  # issue 5: value_rmse at most 0.4 x baseline_mean_rmse on the mouth
@@ -58,12 +60,17 @@ class Line:
     start: int
     n_frames: int
     values: np.ndarray  # (T, every face controller) in rig units
+    stats: pd.DataFrame  # per controller, as ingest keeps them to drop unkeyed controllers
 
 
-def face_values(clip: Clip, character: Character, start: int, end: int) -> np.ndarray:
-    """(T, every face controller) values per frame, as ingest evaluates them."""
-    rows = controller_frames(clip, character, "line", start, end)
-    return rows["value"].to_numpy().reshape(end - start + 1, -1)
+def face_rows(clip: Clip, character: Character, start: int, end: int) -> pd.DataFrame:
+    """The long table's rows of a line, as ingest evaluates them (frame-major, every face controller)."""
+    return controller_frames(clip, character, "line", start, end)
+
+
+def face_values(rows: pd.DataFrame, n_frames: int) -> np.ndarray:
+    """(T, every face controller) values of a line's rows."""
+    return rows["value"].to_numpy().reshape(n_frames, -1)
 
 
 def read_line(folder: Path, character: Character) -> Line:
@@ -74,13 +81,14 @@ def read_line(folder: Path, character: Character) -> Line:
     start, end = frame_range(clip, spec)
     document = json.loads((folder / "phones.json").read_text(encoding="utf-8"))
     phones = [(float(p["start"]), float(p["end"]), str(p["phone"])) for p in document["phones"]]
-    return Line(folder.name, spec, phones, start, end - start + 1, face_values(clip, character, start, end))
+    rows = face_rows(clip, character, start, end)
+    return Line(folder.name, spec, phones, start, end - start + 1, face_values(rows, end - start + 1), ShotRows.of(rows).stats)
 
 
 def take(line: Line, character: Character, phones: list[tuple[float, float, str]], rng: np.random.Generator) -> np.ndarray:
     """The animator's curves of ``line`` keyed anew from ``phones``."""
     clip = animate(phones, line.spec.emotion_weights(character.emotions), character, character.fps, line.start, line.n_frames, rng)
-    return face_values(clip, character, line.start, line.start + line.n_frames - 1)
+    return face_values(face_rows(clip, character, line.start, line.start + line.n_frames - 1), line.n_frames)
 
 
 def jittered(phones: list[tuple[float, float, str]], sd_s: float, rng: np.random.Generator) -> list[tuple[float, float, str]]:
@@ -96,9 +104,8 @@ def measure(shots: Path, character: Character, region: str) -> dict:
     lines = [read_line(folder, character) for folder in sorted((shots / character.character).iterdir())]
     names = face_controllers(character)
     wanted = set(character.region_controllers(region))
-    everything = np.concatenate([line.values for line in lines])
-    # The controllers training keeps: the region's, less those that never change (ingest drops them).
-    columns = [i for i, name in enumerate(names) if name in wanted and np.ptp(everything[:, i]) > 0]
+    dropped = unkeyed_controllers([line.stats for line in lines])  # as ingest drops them from the tables
+    columns = [i for i, name in enumerate(names) if name in wanted and name not in dropped]
     ranges = np.array([(character.controller(names[i]).min, character.controller(names[i]).max) for i in columns])
 
     def normalised(values: np.ndarray) -> np.ndarray:
@@ -137,17 +144,12 @@ def main() -> int:
     parser.add_argument("--shots", type=Path, default=None, help="a generated show's delivery folder (default: generate the small show)")
     args = parser.parse_args()
     registry = load_registry(HERE.parent / "registry")
-    scratch = None
-    shots = args.shots
-    if shots is None:
-        scratch = Path(tempfile.mkdtemp(prefix="a2r-bench-floor-"))
-        shots = scratch / "shots"
-        generate_show(shots, registry, "small", 0)
-    try:
+    with tempfile.TemporaryDirectory(prefix="a2r-bench-floor-") as scratch:
+        shots = args.shots
+        if shots is None:
+            shots = Path(scratch) / "shots"
+            generate_show(shots, registry, "small", 0)
         report = {"benchmark": "mouth_floor", "character": args.character, "region": args.region, **measure(shots, registry[args.character], args.region)}
-    finally:
-        if scratch is not None:
-            shutil.rmtree(scratch, ignore_errors=True)
     json.dump(report, sys.stdout, indent=1)
     sys.stdout.write("\n")
     return 0
