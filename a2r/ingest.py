@@ -16,6 +16,7 @@ flow (extraction of shots in parallel, the rest after). Layout under the project
 from __future__ import annotations
 
 import json
+from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
@@ -27,14 +28,14 @@ import pyarrow
 import pyarrow.compute as pc
 from filelock import FileLock, Timeout
 
-from a2r.atomic import write_text_atomic
+from a2r.atomic import atomic_path, write_text_atomic
 from a2r.config import IngestConfig
 from a2r.extract import ShotOutcome, extract_shot, face_controllers
 from a2r.problems import Problem
 from a2r.rig import Character
 from a2r.shots import Delivery, discover, report_name
 from a2r.statcache import FileStats, StatCache
-from a2r.tables import ControllerFrames, Shots, ShotRows, emotion_columns, read_part, table_digest, validation_problems, write_parquet, write_part
+from a2r.tables import ControllerFrames, Shots, ShotRows, emotion_columns, encode_parquet, read_part, table_digest, validation_problems, write_part
 
 
 class IngestBusy(RuntimeError):
@@ -267,17 +268,6 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
     name = character.character
     records = sorted((json.loads(p.read_text(encoding="utf-8")) for p in (paths.tables / name / "shots").glob("*.json")), key=lambda r: r["shot"])
     summary.accepted = [r["shot"] for r in records]
-    columns = ["shot", "fps", "start_frame", "end_frame", "n_frames", *emotion_columns(character.emotions)]
-    rest = ["audio_path", "audio_sha256", "audio_seconds", "audio_sample_rate", "audio_channels", "audio_offset_s", "holdout", "curves_path", "phones_path", "n_keys", "content_sha256"]
-    shots = pd.DataFrame(records, columns=columns + rest)
-    for column in ("start_frame", "end_frame", "n_frames", "audio_sample_rate", "audio_channels", "n_keys"):
-        shots[column] = shots[column].astype(np.int64)
-    for column in ("shot", "audio_path", "audio_sha256", "curves_path", "content_sha256"):
-        shots[column] = shots[column].astype("str")
-    problems = validation_problems(shots, Shots)
-    if problems:  # extraction made every record from checked inputs: this is a bug, not bad data
-        raise RuntimeError(f"per-shot table of {name!r} fails validation: {'; '.join(map(str, problems[:5]))}")
-
     fresh = fresh or {}
     parts = [fresh[r["shot"]] if r["shot"] in fresh else read_part(paths.part(name, r["shot"])) for r in records]
     _prune_parts(paths, name, records)
@@ -288,13 +278,19 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
     if summary.dropped:
         kept = pc.invert(pc.is_in(frames.column("controller"), value_set=pyarrow.array(list(summary.dropped))))
         frames, hashes = frames.filter(kept), hashes[kept.to_numpy(zero_copy_only=False)]
-    summary.frames = int(shots["n_frames"].sum())
     summary.controller_frames = frames.num_rows
-
     (paths.quarantine / name).mkdir(parents=True, exist_ok=True)  # a DVC output even when empty
-    summary.table_digest = table_digest(hashes, frames.column_names, shots)
-    write_parquet(frames, paths.frames_table(name))
-    write_parquet(shots, paths.shots_table(name))
+
+    # Both tables are renamed into place only once both are written, the long table first. Its
+    # encoding runs in C++ without the GIL, so it takes the other core while the per-shot table is
+    # made and checked here in Python (10-20 ms of the rebuild's 50-70 on the bench delivery).
+    with atomic_path(paths.shots_table(name)) as shots_tmp, atomic_path(paths.frames_table(name)) as frames_tmp, ThreadPoolExecutor(1) as pool:
+        frames_written = pool.submit(encode_parquet, frames, frames_tmp)
+        shots = _shots_table(records, character)
+        summary.frames = int(shots["n_frames"].sum())
+        summary.table_digest = table_digest(hashes, frames.column_names, shots)
+        encode_parquet(shots, shots_tmp)
+        frames_written.result()
     report = {
         "character": name,
         "accepted": summary.accepted,
@@ -307,6 +303,21 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
     }
     write_text_atomic(paths.report(name), json.dumps(report, indent=1) + "\n")
     return summary
+
+
+def _shots_table(records: list[dict], character: Character) -> pd.DataFrame:
+    """The per-shot table made of the accepted shots' records, validated."""
+    columns = ["shot", "fps", "start_frame", "end_frame", "n_frames", *emotion_columns(character.emotions)]
+    rest = ["audio_path", "audio_sha256", "audio_seconds", "audio_sample_rate", "audio_channels", "audio_offset_s", "holdout", "curves_path", "phones_path", "n_keys", "content_sha256"]
+    shots = pd.DataFrame(records, columns=columns + rest)
+    for column in ("start_frame", "end_frame", "n_frames", "audio_sample_rate", "audio_channels", "n_keys"):
+        shots[column] = shots[column].astype(np.int64)
+    for column in ("shot", "audio_path", "audio_sha256", "curves_path", "content_sha256"):
+        shots[column] = shots[column].astype("str")
+    problems = validation_problems(shots, Shots)
+    if problems:  # extraction made every record from checked inputs: this is a bug, not bad data
+        raise RuntimeError(f"per-shot table of {character.character!r} fails validation: {'; '.join(map(str, problems[:5]))}")
+    return shots
 
 
 def _prune_parts(paths: ProjectPaths, character: str, records: list[dict]) -> None:

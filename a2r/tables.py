@@ -209,7 +209,13 @@ def validation_problems(frame: pd.DataFrame, schema: type[pa.DataFrameModel], de
 
 
 def write_parquet(table: pd.DataFrame | pyarrow.Table, path: Path) -> None:
-    """Write a table atomically (temp file + rename), without the index.
+    """Write a table atomically (temp file + rename) with :func:`encode_parquet`."""
+    with atomic_path(path) as tmp:
+        encode_parquet(table, tmp)
+
+
+def encode_parquet(table: pd.DataFrame | pyarrow.Table, path: Path) -> None:
+    """Write a table to ``path`` as it is (not atomically: give it a temporary path), without the index.
 
     Only text columns are dictionary-encoded: on float columns a dictionary costs 8x the write
     time for nothing, since animation values rarely repeat. Text already dictionary-encoded in
@@ -220,8 +226,7 @@ def write_parquet(table: pd.DataFrame | pyarrow.Table, path: Path) -> None:
         table = pyarrow.Table.from_pandas(table, preserve_index=False, nthreads=1)
     encoded = [f.name for f in table.schema if pyarrow.types.is_dictionary(f.type)]
     text = encoded + [f.name for f in table.schema if pyarrow.types.is_string(f.type) or pyarrow.types.is_large_string(f.type)]
-    with atomic_path(path) as tmp:
-        pq.write_table(table, tmp, compression="zstd", use_dictionary=text, store_schema=not encoded)
+    pq.write_table(table, path, compression="zstd", use_dictionary=text, store_schema=not encoded)
 
 
 TEXT_COLUMNS = ("shot", "controller")  # of the long table: a few names, repeated on every row

@@ -12,7 +12,7 @@ import pytest
 
 from a2r.config import IngestConfig
 from a2r.extract import ShotOutcome, extract_shot
-from a2r.ingest import IngestSummary, ProjectPaths, plan_ingest, rebuild_tables, store_outcome
+from a2r.ingest import IngestSummary, ProjectPaths, forget_shot, plan_ingest, rebuild_tables, store_outcome
 from a2r.rig import Character, load_character
 from a2r.tables import ControllerFrames, ShotRows, _frame_major, table_digest, validation_problems
 from tests.deliveries import write_project, write_shot
@@ -153,6 +153,23 @@ def test_rebuild_from_fresh_rows_writes_the_tables_of_the_parts(tmp_path: Path) 
         tables = (paths.frames_table("toy"), paths.shots_table("toy"), paths.report("toy"))
         written[len(fresh)] = (summary, [p.read_bytes() for p in tables])
     assert written[0] == written[2]
+
+
+def test_a_rebuild_that_fails_leaves_both_tables_as_they_were(tmp_path: Path) -> None:
+    # The long table is written while the per-shot table is checked: a failed check must keep it out.
+    paths, character, outcomes = _three_stored_shots(tmp_path)
+    rebuild_tables(paths, character, IngestSummary("toy"))
+    tables = (paths.frames_table("toy"), paths.shots_table("toy"), paths.report("toy"))
+    before = [p.read_bytes() for p in tables]
+    forget_shot(paths, "toy", outcomes[2].delivery.shot_id)  # so the long table would change
+    record = paths.part("toy", outcomes[0].delivery.shot_id).with_suffix(".json")
+    spoilt = record.read_text().replace('"n_frames": 30,', '"n_frames": -30,')
+    assert spoilt != record.read_text()
+    record.write_text(spoilt)
+    with pytest.raises(RuntimeError, match=r"per-shot table of 'toy' fails validation: .*n_frames"):
+        rebuild_tables(paths, character, IngestSummary("toy"), {o.delivery.shot_id: o.rows for o in outcomes})
+    assert [p.read_bytes() for p in tables] == before
+    assert not list(paths.tables.rglob("*.tmp"))
 
 
 def test_the_rebuild_leaves_only_the_accepted_shots_parts_in_the_store(tmp_path: Path) -> None:
