@@ -7,9 +7,10 @@ tangents, real WAV audio) of at least 200,000 controller-frames, then measures i
 - the same pure steps with shots extracted and stored by a pool of one process per core (the
   pool started and warmed first, excluded), then the tables rebuilt here: what the machine's
   cores give together without Prefect;
-- the real Prefect flow end to end on the same delivery, four times: the first run also starts
-  the extraction processes, the figure is the median of the other three (the ephemeral server's
-  start is excluded); then the same on a delivery four times larger (``flow_large``);
+- the real Prefect flow end to end on the same delivery, eight times: the first run also starts
+  the extraction processes, the figure is the median of the other seven (the ephemeral server's
+  start is excluded; one run to the next varies by 15 % or more here); then the same four times
+  on a delivery four times larger (``flow_large``), the median of three;
 - Prefect's own cost per flow run, the baseline of those figures: a flow that does nothing, run
   on the same server (``prefect_empty_flow_seconds``);
 - from the two flow figures, the flow's cost as a line in the delivery's size (``flow_line``): its
@@ -158,7 +159,7 @@ def repeated_runs(runs: int, step: Callable[[], object], tables: Path | None = N
     return {"first_run_seconds": seconds[0], "seconds_by_run": seconds[1:], "seconds": float(np.median(seconds[1:]))}
 
 
-def flow_run(root: Path, runs: int = 4) -> dict:
+def flow_run(root: Path, runs: int) -> dict:
     """The real Prefect flow, run several times: the first also starts what a process starts once
     (Prefect's first flow run, the extraction processes); the median of the others is the figure
     (Prefect's SQLite server now and then retries a locked write for about 2 s)."""
@@ -243,8 +244,8 @@ def main() -> int:
     large = root / "large"
     make_delivery(large, 4 * args.shots, args.frames)
     with prefect_test_harness(server_startup_timeout=120):  # the ephemeral server's start is excluded
-        report["flow"] = flow_run(root)
-        report["flow_large"] = {"shots": 4 * args.shots, **flow_run(large)}
+        report["flow"] = flow_run(root, runs=8)
+        report["flow_large"] = {"shots": 4 * args.shots, **flow_run(large, runs=4)}
         report["prefect_empty_flow_seconds"] = empty_flow_seconds()
     report["goal_controller_frames_per_second"] = GOAL
     report["flow_line"] = flow_line(report["flow"], report["flow_large"], GOAL)
