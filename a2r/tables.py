@@ -208,14 +208,9 @@ def validation_problems(frame: pd.DataFrame, schema: type[pa.DataFrameModel], de
     return []
 
 
-def write_parquet(table: pd.DataFrame | pyarrow.Table, path: Path) -> None:
-    """Write a table atomically (temp file + rename) with :func:`encode_parquet`."""
-    with atomic_path(path) as tmp:
-        encode_parquet(table, tmp)
-
-
 def encode_parquet(table: pd.DataFrame | pyarrow.Table, path: Path) -> None:
-    """Write a table to ``path`` as it is (not atomically: give it a temporary path), without the index.
+    """Write a table to ``path`` as Parquet, without the index; not atomic: give it the temporary
+    path of ``a2r.atomic.atomic_path``.
 
     Only text columns are dictionary-encoded: on float columns a dictionary costs 8x the write
     time for nothing, since animation values rarely repeat. Text already dictionary-encoded in

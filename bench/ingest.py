@@ -52,7 +52,7 @@ from a2r.formats import read_curves, write_curves
 from a2r.ingest import IngestSummary, ProjectPaths, extract_and_store, plan_ingest, rebuild_tables, remember_hashes, store_outcome
 from a2r.rig import load_character
 from a2r.shots import load_shot_spec
-from a2r.tables import ControllerFrames, ShotRows, validation_problems, write_parquet
+from a2r.tables import ControllerFrames, ShotRows, encode_parquet, validation_problems
 
 HERE = Path(__file__).resolve().parent
 GOAL = 500_000  # controller-frames per second, on a 2-core machine
@@ -87,7 +87,7 @@ def phases(root: Path) -> dict:
     deliveries = plan_ingest(paths, "mira").extract
     # Imports and first-call set-up happen once per process, not per shot: warm up on one shot.
     warm = extract_shot(deliveries[0], character, config)
-    write_parquet(warm.frames, root / "warm-up.parquet")
+    encode_parquet(warm.frames, root / "warm-up.parquet")
     timing = dict.fromkeys(("parse", "audio", "evaluate", "validate", "write"), 0.0)
     total_cf = 0
     for d in deliveries:
