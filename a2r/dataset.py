@@ -87,8 +87,9 @@ def _pivot(rows: pd.DataFrame, column: str, n_controllers: int, n_frames: int) -
     return rows[column].to_numpy().reshape(n_controllers, n_frames).T
 
 
-def _read_phones(path: Path, offset_s: float) -> list[tuple[float, float, str]]:
-    """Timed phones (seconds of audio) shifted to seconds from the shot's first frame."""
+def read_phones(path: Path, offset_s: float = 0.0) -> list[tuple[float, float, str]]:
+    """A shot's ``phones.json`` as (start, end, phone) in seconds of audio, less ``offset_s`` (the
+    audio's offset: then in seconds from the shot's first frame)."""
     document = json.loads(path.read_text(encoding="utf-8"))
     return [(float(p["start"]) - offset_s, float(p["end"]) - offset_s, str(p["phone"])) for p in document["phones"]]
 
@@ -141,7 +142,7 @@ def load_region(
         hop, rate = features.hop(character.fps), features.rate(character.fps)
         windows = shot_windows(spectrogram, hop, rate, character.fps, n, float(shot.audio_offset_s), features)
         values = (_pivot(rows, "value", len(controllers), n) - ranges[:, 0]) / span
-        phones = _read_phones(paths.shots / name / shot.phones_path, float(shot.audio_offset_s)) if isinstance(shot.phones_path, str) else []
+        phones = read_phones(paths.shots / name / shot.phones_path, float(shot.audio_offset_s)) if isinstance(shot.phones_path, str) else []
         item = ShotData(
             name=shot.shot,
             start_frame=int(shot.start_frame),

@@ -32,6 +32,7 @@ import numpy as np
 import pandas as pd
 
 from a2r.curves import Clip
+from a2r.dataset import read_phones
 from a2r.demo.animator import animate
 from a2r.demo.show import generate_show
 from a2r.evaluation import rmse
@@ -41,7 +42,7 @@ from a2r.formats import read_curves
 from a2r.ingest import unkeyed_controllers
 from a2r.rig import Character, load_registry
 from a2r.shots import ShotSpec, load_shot_spec
-from a2r.split import validation_shots
+from a2r.split import Split
 from a2r.tables import ShotRows
 
 HERE = Path(__file__).resolve().parent
@@ -79,10 +80,8 @@ def read_line(folder: Path, character: Character) -> Line:
     [curves] = [p for p in folder.iterdir() if p.name.startswith("curves.")]
     clip = read_curves(curves)
     start, end = frame_range(clip, spec)
-    document = json.loads((folder / "phones.json").read_text(encoding="utf-8"))
-    phones = [(float(p["start"]), float(p["end"]), str(p["phone"])) for p in document["phones"]]
     rows = face_rows(clip, character, start, end)
-    return Line(folder.name, spec, phones, start, end - start + 1, face_values(rows, end - start + 1), ShotRows.of(rows).stats)
+    return Line(folder.name, spec, read_phones(folder / "phones.json"), start, end - start + 1, face_values(rows, end - start + 1), ShotRows.of(rows).stats)
 
 
 def take(line: Line, character: Character, phones: list[tuple[float, float, str]], rng: np.random.Generator) -> np.ndarray:
@@ -112,9 +111,9 @@ def measure(shots: Path, character: Character, region: str) -> dict:
         return (values[:, columns] - ranges[:, 0]) / (ranges[:, 1] - ranges[:, 0])
 
     held_out = [line for line in lines if line.spec.holdout]
-    # The evaluation's mean pose: over the training lines, the validation split left out.
-    val = validation_shots([line.name for line in lines if not line.spec.holdout], Settings.from_params(HERE.parent).train.val_share)
-    mean_pose = np.concatenate([normalised(line.values) for line in lines if not line.spec.holdout and line.name not in val]).mean(0)
+    # The evaluation's mean pose: over the training lines of the split a training run makes.
+    split = Split.by_hash([line.name for line in lines if not line.spec.holdout], Settings.from_params(HERE.parent).train.val_share)
+    mean_pose = np.concatenate([normalised(line.values) for line in lines if line.name in split.train]).mean(0)
     baseline = rmse([normalised(line.values) - mean_pose for line in held_out])
 
     take_pairs, jitter = [], {ms: [] for ms in JITTER_MS}
