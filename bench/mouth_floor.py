@@ -12,15 +12,22 @@ the held-out pick-up lines of one character x region of a generated show, in the
   a few milliseconds (normal, standard deviation in ms), the same draws otherwise. Keys land on
   whole frames (42 ms at 24 fps) and compete for them, so a small shift moves keys a frame or
   changes which phone gets one: a model that hears phone boundaries only this precisely pays
-  about this much.
+  about this much;
+- ``phone_oracle``: AudioNet trained as ``a2r train`` trains it (same C-VAE, loss, split and
+  seeds), once on the lines' audio and once on their exact phones in its place (each mel column
+  replaced by the share of it each phone fills, so timing is exact to well under a column). The
+  decoded RMSE on the held-out lines, before key placement: if the oracle does no better than
+  audio, no better hearing of the audio would reach the target with this net and these lines.
 
-Run: ``python bench/mouth_floor.py [--character mira] [--region mouth] [--shots DIR]``; without
-``--shots`` it generates the ``small`` show (seed 0) into a temporary folder first.
+Run: ``python bench/mouth_floor.py [--character mira] [--region mouth] [--shots DIR] [--seeds 3]``;
+without ``--shots`` it generates the ``small`` show (seed 0) into a temporary folder first. The
+oracle's trainings take a few minutes; ``--seeds 0`` leaves them out.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import json
 import sys
@@ -30,20 +37,27 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import torch
 
+from a2r.audio import SILENCE_DB, FeatureCache, FeatureConfig, MelStats
+from a2r.config import IngestConfig
 from a2r.curves import Clip
-from a2r.dataset import read_phones
+from a2r.dataset import RegionData, ShotData, closure_of, load_region, read_phones
 from a2r.demo.animator import animate
+from a2r.demo.phonetics import parse_phone
 from a2r.demo.show import generate_show
 from a2r.evaluation import rmse
 from a2r.experiment import Settings
 from a2r.extract import controller_frames, face_controllers, frame_range
 from a2r.formats import read_curves
-from a2r.ingest import unkeyed_controllers
+from a2r.ingest import IngestSummary, ProjectPaths, extract_and_store, plan_ingest, rebuild_tables, unkeyed_controllers
+from a2r.nets.audionet import AudioNet
+from a2r.nets.cvae import CVAE
 from a2r.rig import Character, load_registry
 from a2r.shots import ShotSpec, load_shot_spec
 from a2r.split import Split
 from a2r.tables import ShotRows
+from a2r.training import train_audionet, train_cvae
 
 HERE = Path(__file__).resolve().parent
 TARGET_SHARE = 0.4  # issue 5: value_rmse at most 0.4 x baseline_mean_rmse on the mouth
@@ -136,11 +150,69 @@ def measure(shots: Path, character: Character, region: str) -> dict:
     }
 
 
+def phone_tracks(shot: ShotData, phones: list[str], features: FeatureConfig, fps: float) -> np.ndarray:
+    """(n_phones, columns) laid out as the shot's mel windows: the share of each column each phone fills."""
+    mpf, window = features.mels_per_frame, features.window
+    width = 1.0 / (fps * mpf)  # seconds a column spans
+    centres = (np.arange((shot.n_frames - 1) * mpf + window) - window // 2) * width  # from frame 0, as shot_windows lays them
+    tracks = np.zeros((len(phones), len(centres)), dtype=np.float32)
+    for start, end, label in shot.phones:
+        tracks[phones.index(parse_phone(label)[0])] += np.clip(np.minimum(centres + width / 2, end) - np.maximum(centres - width / 2, start), 0.0, None) / width
+    return tracks
+
+
+def held_out_rmse(data: RegionData, cvae: CVAE, audionet: AudioNet) -> float:
+    """Decoded RMSE of AudioNet's latents on the held-out lines (before smoothing and key placement)."""
+    errors = []
+    with torch.no_grad():
+        for shot in data.test:
+            z = audionet(torch.from_numpy(shot.windows)[None])[0]  # (T, latent)
+            emotion = torch.from_numpy(shot.emotion).expand(len(z), -1)  # (T, E)
+            errors.append(cvae.decode(z, emotion).numpy() - shot.values)
+    return rmse(errors)
+
+
+def phone_oracle(shots: Path, character: Character, region: str, seeds: int) -> dict:
+    """The ``phone_oracle`` figures of the module docstring: the show ingested (pure steps, no Prefect)
+    into a scratch project, its region's data loaded as training loads it, then trained."""
+    settings = Settings.from_params(HERE.parent)
+    with tempfile.TemporaryDirectory(prefix="a2r-bench-oracle-") as scratch:
+        paths = ProjectPaths.at(scratch, shots)
+        name = character.character
+        for delivery in plan_ingest(paths, name).extract:
+            extract_and_store(paths, delivery, character, IngestConfig())
+        rebuild_tables(paths, character, IngestSummary(name))  # from the stored shots
+        data = load_region(paths, character, region, settings.features, settings.train.val_share, FeatureCache(Path(scratch) / "features"))
+    phones = sorted({parse_phone(label)[0] for shot in data.train + data.val + data.test for _, _, label in shot.phones})
+    features = data.features.model_copy(update={"n_mels": len(phones)})
+    nothing = MelStats(np.full(len(phones), SILENCE_DB, dtype=np.float32), np.ones(len(phones), dtype=np.float32))  # pads chunks with no phone
+
+    def oracle_shots(split: list[ShotData]) -> list[ShotData]:
+        return [dataclasses.replace(shot, windows=phone_tracks(shot, phones, features, data.fps)) for shot in split]
+
+    oracle = dataclasses.replace(data, features=features, mel_stats=nothing, train=oracle_shots(data.train), val=oracle_shots(data.val), test=oracle_shots(data.test))
+    cvae, _ = train_cvae(data, settings.cvae, settings.train)  # from the curves alone: one C-VAE serves both inputs
+    closure = closure_of(data, character.regions[region])
+    figures: dict[str, list[float]] = {"audio": [], "phones": []}
+    for seed in range(seeds):
+        train = settings.train.model_copy(update={"seed": seed})
+        for source, inputs in (("audio", data), ("phones", oracle)):
+            audionet, _ = train_audionet(inputs, cvae, settings.audionet, train, None, closure)
+            figures[source].append(held_out_rmse(inputs, cvae, audionet))
+    return {
+        "phones": phones,
+        "seeds": list(range(seeds)),
+        **{f"{source}_rmse": values for source, values in figures.items()},
+        **{f"{source}_mean_rmse": float(np.mean(values)) for source, values in figures.items()},
+    }
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--character", default="mira")
     parser.add_argument("--region", default="mouth")
     parser.add_argument("--shots", type=Path, default=None, help="a generated show's delivery folder (default: generate the small show)")
+    parser.add_argument("--seeds", type=int, default=3, help="AudioNet seeds of the phone oracle and its audio baseline (0: leave it out)")
     args = parser.parse_args()
     registry = load_registry(HERE.parent / "registry")
     with tempfile.TemporaryDirectory(prefix="a2r-bench-floor-") as scratch:
@@ -148,7 +220,10 @@ def main() -> int:
         if shots is None:
             shots = Path(scratch) / "shots"
             generate_show(shots, registry, "small", 0)
-        report = {"benchmark": "mouth_floor", "character": args.character, "region": args.region, **measure(shots, registry[args.character], args.region)}
+        character = registry[args.character]
+        report = {"benchmark": "mouth_floor", "character": args.character, "region": args.region, **measure(shots, character, args.region)}
+        if args.seeds:
+            report["phone_oracle"] = phone_oracle(shots, character, args.region, args.seeds)
     json.dump(report, sys.stdout, indent=1)
     sys.stdout.write("\n")
     return 0
