@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from collections import Counter
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
@@ -15,6 +15,9 @@ from rich.table import Table
 from a2r.curves import Clip
 from a2r.formats import ParseError, read_curves, write_curves
 from a2r.keyreduce import reduce_clip
+
+if TYPE_CHECKING:  # the CLI imports the pipeline only in the commands that run it
+    from a2r.ingest import IngestSummary
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Audio2Rig: audio to keys on your rig's own controllers.")
 console = Console()
@@ -143,12 +146,7 @@ def ingest(
     from flows.ingest import run_ingest
 
     summaries = run_ingest(paths.root, character, shots, record, rehash)
-    table = Table(title="ingest")
-    for column in ("character", "accepted", "extracted", "skipped", "quarantined", "removed", "dropped controllers", "controller-frames"):
-        table.add_column(column, justify="left" if column in ("character", "dropped controllers") else "right")
-    for s in summaries:
-        table.add_row(s.character, str(len(s.accepted)), str(len(s.extracted)), str(len(s.skipped)), str(len(s.quarantined)), str(len(s.removed)), ", ".join(s.dropped) or "-", f"{s.controller_frames:,}")
-    console.print(table)
+    console.print(ingest_table(summaries))
     for s in summaries:
         for shot_id, lines in s.quarantined.items():
             report = paths.quarantine_report(s.character, shot_id)
@@ -167,6 +165,31 @@ def ingest(
             console.print(f"note {s.character}: {note} ({shown})", markup=False, highlight=False)
     if any(s.quarantined for s in summaries):
         raise typer.Exit(EXIT_QUARANTINED)
+
+
+# The rows of the ingest summary: (label, a character's figure); the dropped controllers are
+# named below the table, each with its reason.
+INGEST_ROWS = (
+    ("shots delivered", lambda s: len(s.extracted) + len(s.skipped)),
+    ("  extracted (new or changed)", lambda s: len(s.extracted)),
+    ("  unchanged, skipped", lambda s: len(s.skipped)),
+    ("accepted into the tables", lambda s: len(s.accepted)),
+    ("quarantined", lambda s: len(s.quarantined)),
+    ("removed (no longer delivered)", lambda s: len(s.removed)),
+    ("controllers dropped", lambda s: len(s.dropped)),
+    ("controller-frames in the tables", lambda s: s.controller_frames),
+)
+
+
+def ingest_table(summaries: list[IngestSummary]) -> Table:
+    """One column per character, so it reads whole in an 80-column terminal or CI log."""
+    table = Table(title="ingest")
+    table.add_column("")
+    for summary in summaries:
+        table.add_column(summary.character, justify="right")
+    for label, figure in INGEST_ROWS:
+        table.add_row(label, *(f"{figure(summary):,}" for summary in summaries))
+    return table
 
 
 # The rows of the train/evaluate table: (metric key, label, format).

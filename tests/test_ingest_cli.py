@@ -27,6 +27,16 @@ def a2r(root: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "a2r", "ingest", "--root", str(root), *args], capture_output=True, text=True, timeout=300, env=a2r_env(root))
 
 
+def summary_figures(stdout: str) -> dict[str, list[str]]:
+    """The ingest summary table's rows as printed: label -> one figure per character."""
+    rows = {}
+    for line in stdout.splitlines():
+        cells = [c.strip() for c in line.split("│")[1:-1]]
+        if len(cells) > 1:
+            rows[cells[0]] = cells[1:]
+    return rows
+
+
 def test_exit_codes_and_summary(tmp_path):
     root = write_project(tmp_path / "show")
     write_shot(root, "sh010", seed=1)
@@ -39,6 +49,12 @@ def test_exit_codes_and_summary(tmp_path):
     some_bad = a2r(root, "--no-dvc")
     assert some_bad.returncode == 3, some_bad.stdout + some_bad.stderr
     assert "quarantined toy/sh020" in some_bad.stdout and "smug" in some_bad.stdout
+    # The summary reads whole at a pipe's 80 columns: nothing cut short, every figure in place
+    # (ear_ctl.wiggle is never keyed and lid_ctl.blink never moves: two controllers dropped).
+    assert "…" not in some_bad.stdout
+    figures = summary_figures(some_bad.stdout)
+    assert figures["shots delivered"] == ["2"] and figures["extracted (new or changed)"] == ["1"] and figures["unchanged, skipped"] == ["1"]
+    assert figures["accepted into the tables"] == ["1"] and figures["quarantined"] == ["1"] and figures["controllers dropped"] == ["2"]
     assert "quarantined sh020" in some_bad.stderr and "Finished in state" not in some_bad.stderr  # warnings, no chatter
     assert pd.read_parquet(ProjectPaths.at(root).shots_table("toy"))["shot"].tolist() == ["sh010"]
 
