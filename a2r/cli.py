@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from collections import Counter
+from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -61,7 +62,7 @@ def curves(
         return
     table = Table(title=f"{file.name}: {len(clip.curves)} curves at {clip.fps:g} fps")
     for column in ("controller", "keys", "first", "last", "tangents (in/out)"):
-        table.add_column(column, justify="right" if column in ("keys", "first", "last") else "left")
+        table.add_column(column, justify="right" if column in ("keys", "first", "last") else "left", no_wrap=column == "controller")
     for name, c in clip.curves.items():
         types = Counter(f"{k.in_type.value}/{k.out_type.value}" for k in c.keys)
         table.add_row(
@@ -101,7 +102,7 @@ def reduce(
     write_curves(reduced, target)
     table = Table(title=f"key reduction of {source.name} (tolerance {tolerance:g} of range)")
     for column in ("controller", "frames", "keys before", "keys after", "max error"):
-        table.add_column(column, justify="left" if column == "controller" else "right")
+        table.add_column(column, justify="left" if column == "controller" else "right", no_wrap=column == "controller")
     for row in rows:
         table.add_row(row.name, str(row.frames), str(row.keys_before), str(row.keys_after), f"{row.max_error:.2e}")
     console.print(table)
@@ -181,15 +182,21 @@ INGEST_ROWS = (
 )
 
 
-def ingest_table(summaries: list[IngestSummary]) -> Table:
-    """One column per character, so it reads whole in an 80-column terminal or CI log."""
-    table = Table(title="ingest")
-    table.add_column("")
-    for summary in summaries:
-        table.add_column(summary.character, justify="right")
-    for label, figure in INGEST_ROWS:
-        table.add_row(label, *(f"{figure(summary):,}" for summary in summaries))
+def figures_table(title: str, names: list[str], rows: Iterable[tuple[str, list[str]]], corner: str = "") -> Table:
+    """A row per figure and a column per thing measured (character, region): narrow enough to read
+    whole in an 80-column terminal or CI log, where a column per figure cut every header short."""
+    table = Table(title=title)
+    table.add_column(corner)
+    for name in names:
+        table.add_column(name, justify="right")
+    for label, cells in rows:
+        table.add_row(label, *cells)
     return table
+
+
+def ingest_table(summaries: list[IngestSummary]) -> Table:
+    """The ingest summary, a column per character."""
+    return figures_table("ingest", [s.character for s in summaries], ((label, [f"{figure(s):,}" for s in summaries]) for label, figure in INGEST_ROWS))
 
 
 # The rows of the train/evaluate table: (metric key, label, format).
@@ -211,13 +218,8 @@ METRIC_ROWS = (
 
 def metrics_table(title: str, rows: list[tuple[str, dict]]) -> Table:
     """One column per region: the model's figures with the baselines measured in the same run below them."""
-    table = Table(title=title)
-    table.add_column("metric")
-    for region, _ in rows:
-        table.add_column(region, justify="right")
-    for key, label, fmt in METRIC_ROWS:
-        table.add_row(label, *("-" if m.get(key) is None else fmt.format(m[key]) for _, m in rows))
-    return table
+    cells = ((label, ["-" if m.get(key) is None else fmt.format(m[key]) for _, m in rows]) for key, label, fmt in METRIC_ROWS)
+    return figures_table(title, [region for region, _ in rows], cells, corner="metric")
 
 
 def _character(root: Path, character: str, regions: list[str] | None):
@@ -327,16 +329,16 @@ def demo_show(
     started = time.perf_counter()
     with progress_bar(lines_in_show(size, seed), "demo show") as advance:
         shows = generate_show(out, registry, size, seed, pictures, on_line=lambda line: advance())
-    table = Table(title=f"demo show ({size}, seed {seed}) in {time.perf_counter() - started:.1f} s")
-    for column in ("character", "shots", "held out", "frames", "keys/s", "bilabials closed", "lead frames", "blinks >4 s"):
-        table.add_column(column, justify="left" if column == "character" else "right")
-    for s in shows:
-        st = s.stats
-        table.add_row(
-            s.character, str(s.shots), str(s.holdout), f"{s.frames:,}", f"{st['keys_per_second_median']:.1f}",
-            f"{st['bilabial_closed_share']:.0%}", f"{st['mean_lead_frames']:.1f}", f"{st['shots_over_4s_with_blinks']:.0%}",
-        )
-    console.print(table)
+    rows = [
+        ("shots", [str(s.shots) for s in shows]),
+        ("  held out", [str(s.holdout) for s in shows]),
+        ("frames", [f"{s.frames:,}" for s in shows]),
+        ("keys/s", [f"{s.stats['keys_per_second_median']:.1f}" for s in shows]),
+        ("bilabials closed", [f"{s.stats['bilabial_closed_share']:.0%}" for s in shows]),
+        ("lead frames", [f"{s.stats['mean_lead_frames']:.1f}" for s in shows]),
+        ("blinks in shots > 4 s", [f"{s.stats['shots_over_4s_with_blinks']:.0%}" for s in shows]),
+    ]
+    console.print(figures_table(f"demo show ({size}, seed {seed}) in {time.perf_counter() - started:.1f} s", [s.character for s in shows], rows))
     console.print("keys/s: median over keyed controllers; lead: frames mouth keys come before vowel onsets")
     for s in shows:
         console.print(f"{s.character}: {s.picture}", markup=False, highlight=False)

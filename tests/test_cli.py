@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import subprocess
 import sys
@@ -9,7 +10,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rich.console import Console
 
+from a2r.cli import figures_table
 from a2r.formats import read_curves
 
 
@@ -35,7 +38,19 @@ def test_curves_table_lists_controllers_and_tangent_types(sphere):
     run = a2r("curves", sphere)
     assert run.returncode == 0, run.stderr
     names = list(read_curves(sphere).curves)
-    assert names[0] in run.stdout and "32 curves at 24 fps" in run.stdout
+    assert "32 curves at 24 fps" in run.stdout
+    # At a pipe's 80 columns every controller name is printed whole (the longest is 31 characters).
+    assert all(name in run.stdout for name in names) and "…" not in run.stdout
+
+
+def test_a_figures_table_reads_whole_at_80_columns():
+    names = ["mira", "bolt", "a_third_character"]
+    rows = [("controller-frames in the tables", ["87,776", "64,288", "1,234,567"]), ("  extracted (new or changed)", ["72", "70", "0"])]
+    out = io.StringIO()
+    Console(file=out, width=80).print(figures_table("ingest", names, rows))
+    text = out.getvalue()
+    assert "…" not in text and max(len(line) for line in text.splitlines()) <= 80
+    assert all(name in text for name in names) and all(label.strip() in text and all(c in text for c in cells) for label, cells in rows)
 
 
 @pytest.mark.parametrize("suffix", [".anim", ".json", ".ma"])
@@ -57,6 +72,7 @@ def test_reduce_writes_keys_and_a_plot(tmp_path, fixtures_dir):
     assert (tmp_path / "reduced.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     reduced = read_curves(tmp_path / "reduced.json")
     assert set(reduced.curves) == set(read_curves(source).curves)
+    assert all(name in run.stdout for name in reduced.curves) and "…" not in run.stdout
 
 
 @pytest.mark.parametrize(
