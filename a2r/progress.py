@@ -25,9 +25,13 @@ _open_bars = 0
 def progress_bar(total: int, description: str) -> Iterator[Callable[..., None]]:
     """A bar of ``total`` steps; the block calls the yielded function once per finished step.
 
-    The function takes an optional ``note`` shown after the description (a loss, say).
+    The function takes an optional ``note`` shown after the description (a loss, say). With
+    nothing to do (``total`` 0) no bar is shown: "0/0" reads as stuck.
     """
     global _display, _open_bars
+    if total == 0:
+        yield lambda note=None: None
+        return
     with _lock:
         if _display is None:
             columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
