@@ -87,14 +87,20 @@ def shot_windows(mel: np.ndarray, hop: int, sample_rate: int, fps: float, n_fram
     Frame ``i`` is at audio time ``offset_s + i / fps``; columns before the audio or after its
     end are silence, so a window at a shot's edge sees what the microphone heard: nothing.
     """
-    mpf, half = config.mels_per_frame, config.window // 2
-    columns = np.arange((n_frames - 1) * mpf + config.window) - half  # relative to frame 0's centre
-    times = offset_s + columns / (fps * mpf)
+    times = column_times(n_frames, fps, offset_s, config)
     index = np.rint(times * sample_rate / hop).astype(np.int64)
     inside = (index >= 0) & (index < mel.shape[1])
-    out = np.full((mel.shape[0], len(columns)), SILENCE_DB, dtype=np.float32)
+    out = np.full((mel.shape[0], len(times)), SILENCE_DB, dtype=np.float32)
     out[:, inside] = mel[:, index[inside]]
     return out
+
+
+def column_times(n_frames: int, fps: float, offset_s: float, config: FeatureConfig) -> np.ndarray:
+    """((n_frames - 1) * mpf + window,) the audio time (s) each column of a shot's windows array
+    stands for: frame ``i`` at ``offset_s + i / fps`` is the centre of columns ``[i * mpf, i * mpf + window)``."""
+    mpf = config.mels_per_frame
+    columns = np.arange((n_frames - 1) * mpf + config.window) - config.window // 2  # relative to frame 0's centre
+    return offset_s + columns / (fps * mpf)
 
 
 @dataclass(frozen=True)

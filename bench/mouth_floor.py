@@ -39,7 +39,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-from a2r.audio import SILENCE_DB, FeatureCache, FeatureConfig, MelStats
+from a2r.audio import SILENCE_DB, FeatureCache, FeatureConfig, MelStats, column_times
 from a2r.config import IngestConfig
 from a2r.curves import Clip
 from a2r.dataset import RegionData, ShotData, closure_of, load_region, read_phones
@@ -152,9 +152,8 @@ def measure(shots: Path, character: Character, region: str) -> dict:
 
 def phone_tracks(shot: ShotData, phones: list[str], features: FeatureConfig, fps: float) -> np.ndarray:
     """(n_phones, columns) laid out as the shot's mel windows: the share of each column each phone fills."""
-    mpf, window = features.mels_per_frame, features.window
-    width = 1.0 / (fps * mpf)  # seconds a column spans
-    centres = (np.arange((shot.n_frames - 1) * mpf + window) - window // 2) * width  # from frame 0, as shot_windows lays them
+    width = 1.0 / (fps * features.mels_per_frame)  # seconds a column spans
+    centres = column_times(shot.n_frames, fps, 0.0, features)  # phones are in seconds from frame 0
     tracks = np.zeros((len(phones), len(centres)), dtype=np.float32)
     for start, end, label in shot.phones:
         tracks[phones.index(parse_phone(label)[0])] += np.clip(np.minimum(centres + width / 2, end) - np.maximum(centres - width / 2, start), 0.0, None) / width
