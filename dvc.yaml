@@ -15,7 +15,6 @@ stages:
       - a2r/tables.py
       - flows/ingest.py
     params:  # what changes the tables; how many workers or tasks do the work does not
-      - ingest.sample_rate
       - ingest.silence_dbfs
       - ingest.audio_slack_frames
     outs:

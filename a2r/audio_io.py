@@ -2,8 +2,9 @@
 
 ``load_audio`` reads the file once, hashes those bytes (sha256) and decodes the same bytes from
 memory with libsndfile (``soundfile``): WAV (RIFF, RIFX, RF64), FLAC or Ogg, any sample rate,
-any number of channels. Channels are averaged to mono and the result is resampled with soxr
-(HQ) only when the rate differs from the one asked for.
+any number of channels. Channels are averaged to mono, and the result is resampled with soxr (HQ)
+when a rate is asked for and differs from the file's. Ingest asks for none: it checks the audio
+and keeps no samples, and the features resample once, to the rate their frames need.
 
 Every way a delivery can be bad raises :class:`AudioError` naming the file and the reason, never
 a bare library exception. libsndfile quietly decodes whatever part of a cut file is there, so the
@@ -58,7 +59,7 @@ class AudioInfo:
 
 @dataclass(frozen=True, eq=False)
 class Audio:
-    """Decoded audio: float32 mono ``samples`` at ``sample_rate`` (the rate asked for).
+    """Decoded audio: float32 mono ``samples`` at ``sample_rate`` (the rate asked for, else the file's).
 
     Compared by identity (an array has no single truth value); compare ``info.sha256`` to ask
     whether two loads are of the same delivery.
@@ -91,15 +92,14 @@ class AudioError(ValueError):
         return (type(self), (self.path, self.message, self.check))
 
 
-def load_audio(path: str | Path, sample_rate: int = 16000) -> Audio:
-    """Read, hash, check and decode an audio file to float32 mono at ``sample_rate``.
+def load_audio(path: str | Path, sample_rate: int | None = 16000) -> Audio:
+    """Read, hash, check and decode an audio file to float32 mono at ``sample_rate`` (None: the file's own).
 
     Raises :class:`AudioError` for a missing or unreadable file, bytes that are not WAV, FLAC or
     Ogg audio, a truncated file, no samples, or non-finite samples.
     """
-    if isinstance(sample_rate, bool) or not isinstance(sample_rate, (int, np.integer)) or sample_rate <= 0:
-        raise ValueError(f"sample_rate must be a positive integer, got {sample_rate!r}")
-    sample_rate = int(sample_rate)
+    if sample_rate is not None and (isinstance(sample_rate, bool) or not isinstance(sample_rate, (int, np.integer)) or sample_rate <= 0):
+        raise ValueError(f"sample_rate must be a positive integer or None, got {sample_rate!r}")
     path = Path(path)
     data = _read_bytes(path)
     if len(data) >= _HASH_IN_THREAD_BYTES:
@@ -113,9 +113,9 @@ def load_audio(path: str | Path, sample_rate: int = 16000) -> Audio:
         rate, channels, frames, mono = _decode(path, data)
 
     info = AudioInfo(path=path, sample_rate=rate, channels=channels, frames=frames, duration_s=frames / rate, sha256=sha256)
-    if rate != sample_rate:
-        mono = _resample(path, mono, rate, sample_rate)
-    return Audio(samples=mono, sample_rate=sample_rate, info=info)
+    if sample_rate is None or sample_rate == rate:
+        return Audio(samples=mono, sample_rate=rate, info=info)
+    return Audio(samples=_resample(path, mono, rate, int(sample_rate)), sample_rate=int(sample_rate), info=info)
 
 
 def peak_dbfs(samples: np.ndarray) -> float:

@@ -26,7 +26,6 @@ class IngestConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    sample_rate: int = 16000  # audio is decoded, mixed to mono and resampled to this rate
     silence_dbfs: float = -50.0  # a shot whose audio peaks below this is rejected as silent
     audio_slack_frames: float = 1.0  # audio may stop this many frames before the animation ends
     workers: int = 4  # concurrent extraction tasks

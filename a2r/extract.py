@@ -151,7 +151,7 @@ def extract_shot(delivery: Delivery, character: Character, config: IngestConfig)
     notes: list[str] = []
     audio = None
     try:
-        audio = load_audio(delivery.audio, config.sample_rate)
+        audio = load_audio(delivery.audio, sample_rate=None)  # checked, not kept: the features resample it
     except AudioError as err:
         problems.append(Problem(err.check, err.message, file=delivery.audio.name))
     # The audio, the largest file, was just read and hashed: its digest joins the content hash as it is.
@@ -159,8 +159,8 @@ def extract_shot(delivery: Delivery, character: Character, config: IngestConfig)
     problems.extend(delivery.problems)  # a file that could not be read now (it had none before)
     if audio is not None:
         info = audio.info
-        if info.channels != 1 or info.sample_rate != config.sample_rate:
-            notes.append(f"audio converted from {info.sample_rate} Hz x{info.channels} to {config.sample_rate} Hz mono")
+        if info.channels != 1:
+            notes.append(f"audio is {info.sample_rate} Hz x{info.channels}: mixed to mono")
         peak = peak_dbfs(audio.samples)
         if peak < config.silence_dbfs:
             problems.append(Problem("audio.silent", f"audio is silent (peak {peak:.1f} dBFS, below {config.silence_dbfs:g} dBFS)", file=delivery.audio.name))

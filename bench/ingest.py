@@ -95,7 +95,7 @@ def phases(root: Path) -> dict:
         clip = read_curves(d.curves)
         spec = load_shot_spec(d.spec_path)
         t1 = time.perf_counter()
-        audio = load_audio(d.audio, config.sample_rate)
+        audio = load_audio(d.audio, sample_rate=None)
         d.hashed({d.audio.name: audio.info.sha256})  # the content hash, as extraction makes it
         t2 = time.perf_counter()
         start, end = frame_range(clip, spec)

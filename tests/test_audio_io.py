@@ -91,6 +91,16 @@ def test_channels_are_averaged_without_resampling(tmp_path: Path) -> None:
     np.testing.assert_array_equal(audio.samples, np.full(800, 0.375, np.float32))
 
 
+def test_no_rate_asked_keeps_the_files_own(tmp_path: Path) -> None:
+    path = tmp_path / "audio.wav"
+    sf.write(path, np.stack([tone(440, 1.0, 22050)] * 2, axis=1), 22050, subtype="FLOAT")
+
+    audio = load_audio(path, sample_rate=None)
+
+    assert (audio.sample_rate, audio.info.sample_rate, audio.info.channels, len(audio.samples)) == (22050, 22050, 2, 22050)
+    np.testing.assert_array_equal(audio.samples, tone(440, 1.0, 22050).astype(np.float32))
+
+
 def test_four_channels_are_averaged(tmp_path: Path) -> None:
     levels = np.array([0.8, -0.4, 0.2, 0.6], np.float32)
     path = tmp_path / "audio.wav"

@@ -10,8 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile as sf
+import pandas as pd
 import yaml
 
+from a2r.audio import FeatureCache, FeatureConfig
 from a2r.ingest import ProjectPaths
 from tests.deliveries import write_audio, write_project, write_shot
 
@@ -162,6 +164,12 @@ def test_stereo_at_an_odd_rate_is_accepted_and_converted(tmp_path, prefect_harne
     [summary] = ingest(root=str(root), record_versions=False)
     assert summary.accepted == ["good1", "good2", "stereo"] and not summary.quarantined
     assert "22050 Hz x2" in summary.notes["stereo"][0]
+    # Ingest checks the audio and keeps no samples: the features convert it, once, to their own rate.
+    row = pd.read_parquet(ProjectPaths.at(root).shots_table("toy")).set_index("shot").loc["stereo"]
+    assert (row.audio_sample_rate, row.audio_channels) == (22050, 2)
+    config = FeatureConfig()
+    mel = FeatureCache(tmp_path / "features").spectrogram(root / "data" / "shots" / "toy" / row.audio_path, row.audio_sha256, row.fps, config)
+    assert mel.shape == (config.n_mels, round(2.5 * config.rate(row.fps) / config.hop(row.fps)) + 1)
 
 
 def test_fps_mismatch_is_quarantined(tmp_path, prefect_harness):
