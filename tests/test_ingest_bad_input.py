@@ -8,9 +8,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 import soundfile as sf
-import pandas as pd
 import yaml
 
 from a2r.audio import FeatureCache, FeatureConfig
