@@ -115,7 +115,8 @@ def load_audio(path: str | Path, sample_rate: int | None = 16000) -> Audio:
     info = AudioInfo(path=path, sample_rate=rate, channels=channels, frames=frames, duration_s=frames / rate, sha256=sha256)
     if sample_rate is None or sample_rate == rate:
         return Audio(samples=mono, sample_rate=rate, info=info)
-    return Audio(samples=_resample(path, mono, rate, int(sample_rate)), sample_rate=int(sample_rate), info=info)
+    target = int(sample_rate)
+    return Audio(samples=_resample(path, mono, rate, target), sample_rate=target, info=info)
 
 
 def peak_dbfs(samples: np.ndarray) -> float:

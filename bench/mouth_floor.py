@@ -178,9 +178,8 @@ def phone_oracle(shots: Path, character: Character, region: str, seeds: int) -> 
     with tempfile.TemporaryDirectory(prefix="a2r-bench-oracle-") as scratch:
         paths = ProjectPaths.at(scratch, shots)
         name = character.character
-        for delivery in plan_ingest(paths, name).extract:
-            extract_and_store(paths, delivery, character, IngestConfig())
-        rebuild_tables(paths, character, IngestSummary(name))  # from the stored shots
+        outcomes = [extract_and_store(paths, delivery, character, IngestConfig()) for delivery in plan_ingest(paths, name).extract]
+        rebuild_tables(paths, character, IngestSummary(name), {o.delivery.shot_id: o.rows for o in outcomes if o.accepted})
         data = load_region(paths, character, region, settings.features, settings.train.val_share, FeatureCache(Path(scratch) / "features"))
     phones = sorted({parse_phone(label)[0] for shot in data.train + data.val + data.test for _, _, label in shot.phones})
     features = data.features.model_copy(update={"n_mels": len(phones)})
