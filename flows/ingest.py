@@ -62,8 +62,11 @@ def extraction_pool(processes: int, broken: ProcessPoolExecutor | None = None) -
             if pool is not None:
                 pool.shutdown(wait=False, cancel_futures=True)
             pool = _pools[processes] = _new_pool(processes)
-            for started in [pool.submit(os.getpid) for _ in range(processes)]:  # start them now, not mid-shot
-                started.result()
+            try:
+                for started in [pool.submit(os.getpid) for _ in range(processes)]:  # start them now, not mid-shot
+                    started.result()
+            except BrokenProcessPool as exc:  # no shot is to blame: say so rather than quarantine
+                raise BrokenProcessPool("the extraction processes died while starting (their own error is above)") from exc
         return pool
 
 
@@ -222,11 +225,28 @@ def run_ingest(
     The extraction processes start beside the flow's own start: in the embedded default Prefect
     first starts its server (seconds), and the processes' start (~2 s here) then costs no wait.
     """
+    _refuse_in_a_worker_importing_main()
     paths = ProjectPaths.at(root, shots)
     config = section(load_params(paths.root / "params.yaml"), "ingest", IngestConfig)
     if processes := config.worker_processes():
         threading.Thread(target=extraction_pool, args=(processes,), name="start-extraction-processes", daemon=True).start()
     return _ingest_flow(config.workers)(str(paths.root), character, str(paths.shots) if shots is not None else None, record_versions, rehash)
+
+
+def _refuse_in_a_worker_importing_main() -> None:
+    """Fail at once when a worker process runs the calling script's top level.
+
+    Processes started by "forkserver" or "spawn" import the parent's main script before they start
+    work. A script that calls ``run_ingest`` outside ``if __name__ == "__main__":`` would ingest
+    again in each extraction process, wait there for the character lock its parent holds, and both
+    would hang until the lock's timeout. ``_inheriting`` is what multiprocessing itself checks to
+    refuse new processes at that point (no public name for it; without it this check does nothing).
+    """
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        raise RuntimeError(
+            "run_ingest was called while a worker process imported the main script: a script that "
+            'runs an ingest must call run_ingest under `if __name__ == "__main__":`'
+        )
 
 
 @cache

@@ -100,3 +100,36 @@ def test_two_ingests_at_once_end_with_a_consistent_table(tmp_path):
     for shot in shots.itertuples():
         got = frames.loc[frames["shot"] == shot.shot, "frame"]
         assert got.min() == shot.start_frame and got.max() == shot.end_frame
+
+
+SCRIPT = """\
+from a2r.env import use_embedded_defaults
+use_embedded_defaults({root!r})
+from flows.ingest import run_ingest
+{call}
+"""
+
+
+def test_a_script_that_ingests_outside_a_main_guard_fails_at_once_with_the_fix(tmp_path):
+    # The extraction processes import the script again: unguarded, each would ingest too and wait
+    # for the lock its parent holds (both hung until the lock's timeout, 600 s).
+    root = write_project(tmp_path / "show")
+    for i in range(2):  # more than one shot: the worker processes extract them
+        write_shot(root, f"sh{i:03d}", seed=i)
+    script = tmp_path / "ingest_toy.py"
+    call = f"run_ingest({str(root)!r}, 'toy', record_versions=False)"
+
+    def run_script() -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=240, env=a2r_env(root), cwd=tmp_path)
+
+    script.write_text(SCRIPT.format(root=str(root), call=call))
+    unguarded = run_script()
+    assert unguarded.returncode != 0
+    assert 'must call run_ingest under `if __name__ == "__main__":`' in unguarded.stderr
+    paths = ProjectPaths.at(root)
+    assert not paths.frames_table("toy").exists() and not list(paths.quarantine.glob("toy/*.json"))
+
+    script.write_text(SCRIPT.format(root=str(root), call=f'if __name__ == "__main__":\n    {call}'))
+    guarded = run_script()
+    assert guarded.returncode == 0, guarded.stderr[-2000:]
+    assert pd.read_parquet(paths.shots_table("toy"))["shot"].tolist() == ["sh000", "sh001"]
