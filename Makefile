@@ -36,7 +36,7 @@ demo: setup
 	$(BIN)/a2r ingest
 	$(BIN)/a2r reduce tests/fixtures/maya/connected_sphere_anim.ma $(DEMO_OUT)/sphere-reduced.json --plot $(DEMO_OUT)/sphere-reduced.png
 	$(BIN)/a2r train mira
-	@echo "Plots: plots/mira-*/ (curves.png, key-timing.png, losses.png), $(DEMO_OUT)/mira.png, $(DEMO_OUT)/bolt.png, $(DEMO_OUT)/sphere-reduced.png"
+	@echo "Plots: plots/mira-*/ (curves.png, key-timing.png, errors.png, losses.png), $(DEMO_OUT)/mira.png, $(DEMO_OUT)/bolt.png, $(DEMO_OUT)/sphere-reduced.png"
 	@echo "Metrics: metrics/mira-*.json; models: models/mira-*/; tables: data/tables/"
 	@echo "MLflow UI:  $(BIN)/mlflow ui --backend-store-uri sqlite:///.a2r/mlflow.db"
 	@echo "Prefect UI: PREFECT_HOME=.a2r/prefect $(BIN)/prefect server start"

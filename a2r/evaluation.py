@@ -51,6 +51,36 @@ def rmse(errors: list[np.ndarray]) -> float:
     return float(np.sqrt(np.mean(flat**2)))
 
 
+@dataclass(frozen=True)
+class ErrorBreakdown:
+    """Where the held-out error lies: RMSE per controller and per shot, of the dense model and of
+    the delivered keys, beside each controller's spread in the animator's held-out values."""
+
+    controllers: list[str]
+    dense_by_controller: np.ndarray  # (K,)
+    delivered_by_controller: np.ndarray  # (K,)
+    animator_spread: np.ndarray  # (K,) standard deviation: how far each controller moves
+    shots: list[str]
+    dense_by_shot: np.ndarray  # (S,)
+    frames_by_shot: np.ndarray  # (S,)
+
+
+def error_breakdown(controllers: list[str], results: list[ShotResult]) -> ErrorBreakdown:
+    """Per-controller and per-shot RMSE on the held-out shots; they pool back to ``value_rmse``."""
+    truth = np.concatenate([r.shot.values for r in results])  # (N, K)
+    dense = np.concatenate([r.prediction.dense for r in results]) - truth
+    delivered = np.concatenate([r.delivered for r in results]) - truth
+    return ErrorBreakdown(
+        controllers=list(controllers),
+        dense_by_controller=np.sqrt((dense**2).mean(0)),
+        delivered_by_controller=np.sqrt((delivered**2).mean(0)),
+        animator_spread=truth.std(0),
+        shots=[r.shot.name for r in results],
+        dense_by_shot=np.array([rmse([r.prediction.dense - r.shot.values]) for r in results]),
+        frames_by_shot=np.array([r.shot.n_frames for r in results]),
+    )
+
+
 def match_keys(predicted: np.ndarray, animator: np.ndarray, tolerance: int = 1) -> int:
     """How many predicted key frames pair one-to-one with an animator key within ``tolerance`` frames."""
     i = j = matched = 0

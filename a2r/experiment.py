@@ -25,13 +25,13 @@ from a2r.audio import FeatureCache, FeatureConfig
 from a2r.bundle import RegionModel
 from a2r.config import load_params, section
 from a2r.dataset import RegionData, closure_of, load_region
-from a2r.evaluation import ShotResult, evaluate, match_counts, write_metrics
+from a2r.evaluation import ShotResult, error_breakdown, evaluate, match_counts, write_metrics
 from a2r.ingest import ProjectPaths
 from a2r.keys import Contact, KeyConfig, calibrate_thresholds, contact_frames
 from a2r.nets.audionet import AudioNet, AudioNetConfig
 from a2r.nets.cvae import CVAE, CVAEConfig
 from a2r.nets.keynet import KeyNet, KeyNetConfig
-from a2r.plots import plot_key_timing, plot_losses, plot_shot_curves
+from a2r.plots import plot_errors, plot_key_timing, plot_losses, plot_shot_curves
 from a2r.rig import Character, Region
 from a2r.tracking import log_metrics
 from a2r.training import Checkpoints, History, TrainConfig, fingerprint
@@ -144,7 +144,8 @@ def assemble(data: RegionData, region: Region, settings: Settings, cvae: CVAE, a
 
 
 def write_plots(model: RegionModel, results: list[ShotResult], histories: list[History], folder: Path) -> list[Path]:
-    """The evaluation's PNGs: curves and key timing on the held-out shot with most keys, and the losses.
+    """The evaluation's PNGs: curves and key timing on the held-out shot with most keys, where the
+    error lies (per controller and per held-out shot), and the losses.
 
     Without ``histories`` (a re-evaluation) the losses plot of the training is left as it is.
     """
@@ -152,13 +153,14 @@ def write_plots(model: RegionModel, results: list[ShotResult], histories: list[H
     result = max(results, key=lambda r: (int(r.shot.is_key.sum()), r.shot.name))
     shot, prediction = result.shot, result.prediction
     title = f"{model.character} {model.region}: held-out shot {shot.name}"
-    curves, timing, losses = folder / "curves.png", folder / "key-timing.png", folder / "losses.png"
+    curves, timing, errors, losses = folder / "curves.png", folder / "key-timing.png", folder / "errors.png", folder / "losses.png"
     plot_shot_curves(model.controllers, shot.values, shot.is_key, prediction.dense, result.delivered, prediction.key_frames, shot.start_frame, curves, title)
     plot_key_timing(model.controllers, prediction.key_probability, shot.is_key, prediction.key_frames, model.thresholds, shot.start_frame, timing, title)
+    plot_errors(error_breakdown(model.controllers, results), errors, f"{model.character} {model.region}: error on the {len(results)} held-out shots")
     if not histories:
-        return [curves, timing]
+        return [curves, timing, errors]
     plot_losses({h.net: h.epochs for h in histories}, losses)
-    return [curves, timing, losses]
+    return [curves, timing, errors, losses]
 
 
 def reevaluate(root: Path, rig: Character, region: str, settings: Settings) -> dict:

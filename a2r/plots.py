@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -12,6 +13,9 @@ import numpy as np  # noqa: E402
 
 from a2r.atomic import atomic_path  # noqa: E402
 from a2r.curves import Clip  # noqa: E402
+
+if TYPE_CHECKING:  # `a2r reduce --plot` must not import the nets
+    from a2r.evaluation import ErrorBreakdown
 
 
 def plot_reduction(original: Clip, reduced: Clip, path: str | Path, max_curves: int = 6) -> None:
@@ -126,6 +130,30 @@ def plot_key_timing(controllers: list[str], probability: np.ndarray, animator_ke
         ax.set_ylim(0, 1.02)
     axes[0, 0].set_title(title, fontsize=10)
     axes[-1, 0].set_xlabel("frame (grey: animator keys; line: key probability; dots: keys placed)")
+    _save(fig, path)
+
+
+def plot_errors(breakdown: ErrorBreakdown, path: str | Path, title: str) -> None:
+    """Where the held-out error lies: per controller (model dense and keyed, beside how far the
+    animator moves it) and per held-out shot (the dashed line is the pooled ``value_rmse``)."""
+    n_ctl, n_shots = len(breakdown.controllers), len(breakdown.shots)
+    fig, (by_ctl, by_shot) = plt.subplots(1, 2, figsize=(11, 0.28 * max(n_ctl, n_shots) + 1.6))
+    rows = np.arange(n_ctl)
+    by_ctl.barh(rows - 0.27, breakdown.animator_spread, 0.27, color="0.8", label="animator's spread (std)")
+    by_ctl.barh(rows, breakdown.dense_by_controller, 0.27, color="tab:blue", label="model (dense)")
+    by_ctl.barh(rows + 0.27, breakdown.delivered_by_controller, 0.27, color="tab:orange", label="model (keys)")
+    by_ctl.set_yticks(rows, breakdown.controllers, fontsize=7)
+    by_ctl.invert_yaxis()
+    by_ctl.set_xlabel("RMSE over the held-out frames (share of range)")
+    by_ctl.legend(fontsize=7, frameon=False, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=3)
+    pooled = float(np.sqrt(np.average(breakdown.dense_by_shot**2, weights=breakdown.frames_by_shot)))
+    shots = np.arange(n_shots)
+    by_shot.barh(shots, breakdown.dense_by_shot, color="tab:blue")
+    by_shot.axvline(pooled, color="0.2", lw=0.8, ls="--")
+    by_shot.set_yticks(shots, [f"{name} ({n} fr)" for name, n in zip(breakdown.shots, breakdown.frames_by_shot)], fontsize=7)
+    by_shot.invert_yaxis()
+    by_shot.set_xlabel(f"dense model RMSE per held-out shot (pooled {pooled:.3f})")
+    fig.suptitle(title, fontsize=10)
     _save(fig, path)
 
 

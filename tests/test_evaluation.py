@@ -7,7 +7,7 @@ import pytest
 
 from a2r.bundle import Prediction
 from a2r.dataset import ShotData
-from a2r.evaluation import ShotResult, closed_share, frame_features, key_scores, match_keys, ridge_baseline, rmse
+from a2r.evaluation import ShotResult, closed_share, error_breakdown, frame_features, key_scores, match_keys, ridge_baseline, rmse
 from tests.test_nets import FEATURES, toy_region
 
 
@@ -64,3 +64,24 @@ def test_bilabial_closure_counts_phones_with_the_lips_shut():
     assert closed_share([result], 0, 0.4, 24.0) == pytest.approx(1.0)
     shot.phones = [(0.3, 0.5, "AA1")]
     assert closed_share([result], 0, 0.8, 24.0) is None
+
+
+def test_error_breakdown_names_the_controller_and_shot_the_error_is_in_and_pools_back():
+    rng = np.random.default_rng(0)
+    results = []
+    for name, n, miss in (("calm", 30, 0.01), ("wild", 10, 0.2)):
+        truth = rng.uniform(0, 1, (n, 2)).astype(np.float32)
+        dense = truth + np.array([miss, 0.0], dtype=np.float32)  # only the first controller is off
+        shot = ShotData(name, 1, np.ones(1), np.zeros((1, 1)), truth, np.zeros((n, 2), bool), truth, truth)
+        results.append(ShotResult(shot, Prediction(dense, dense, dense, dense, [], []), truth + 0.05))
+    breakdown = error_breakdown(["jaw", "lips"], results)
+    assert breakdown.shots == ["calm", "wild"] and breakdown.frames_by_shot.tolist() == [30, 10]
+    expected_jaw = np.sqrt((30 * 0.01**2 + 10 * 0.2**2) / 40)
+    np.testing.assert_allclose(breakdown.dense_by_controller, [expected_jaw, 0.0], atol=1e-6)
+    np.testing.assert_allclose(breakdown.dense_by_shot, [0.01 / np.sqrt(2), 0.2 / np.sqrt(2)], rtol=1e-5)
+    np.testing.assert_allclose(breakdown.delivered_by_controller, [0.05, 0.05], rtol=1e-5)
+    truth = np.concatenate([r.shot.values for r in results])
+    np.testing.assert_allclose(breakdown.animator_spread, truth.std(0), rtol=1e-6)
+    pooled = rmse([r.prediction.dense - r.shot.values for r in results])  # value_rmse
+    assert np.sqrt(np.mean(breakdown.dense_by_controller**2)) == pytest.approx(pooled, rel=1e-5)
+    assert np.sqrt(np.average(breakdown.dense_by_shot**2, weights=breakdown.frames_by_shot)) == pytest.approx(pooled, rel=1e-5)

@@ -75,7 +75,7 @@ def test_the_mlflow_run_holds_params_losses_metrics_plots_and_weights(trained):
         history = client.get_metric_history(result.run_id, f"{net}.val_loss")
         assert sorted(m.step for m in history) == list(range(len(history))) and len(history) >= 1
     artifacts = {a.path for folder in ("plots", "bundle", "metrics") for a in client.list_artifacts(result.run_id, folder)}
-    assert {"plots/curves.png", "plots/key-timing.png", "plots/losses.png", "bundle/bundle.json", "bundle/weights.safetensors", "metrics/mira-mouth.json"} <= artifacts
+    assert {"plots/curves.png", "plots/key-timing.png", "plots/errors.png", "plots/losses.png", "bundle/bundle.json", "bundle/weights.safetensors", "metrics/mira-mouth.json"} <= artifacts
     local = Path(client.download_artifacts(result.run_id, "plots/curves.png", str(root / "dl")))
     assert local.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
