@@ -3,6 +3,7 @@ exit with code 2 and one line naming the file, line and problem (no traceback)."
 
 from __future__ import annotations
 
+import gc
 import json
 from collections import Counter
 from collections.abc import Iterable
@@ -24,6 +25,20 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, help="Audio2Rig: a
 console = Console()
 EXIT_BAD_INPUT = 2
 EXIT_QUARANTINED = 3
+
+
+def main() -> None:
+    """The ``a2r`` console script: the CLI, then a quick exit.
+
+    The pipeline's commands import Prefect, MLflow and torch: some 370,000 objects that the
+    garbage collector would otherwise walk again and again while Python tears its modules down
+    (1.1-1.3 s of an ``a2r ingest`` here). Frozen, they are left to the OS. Exit handlers
+    (Prefect's server stop, the flushing of its logs and events) run as before, after this.
+    """
+    try:
+        app(prog_name="a2r")
+    finally:
+        gc.freeze()
 
 
 def _fail(message: str) -> None:

@@ -95,3 +95,20 @@ def test_bad_input_exits_2_with_one_line_and_no_traceback(tmp_path, name, conten
         assert "Traceback" not in run.stderr
         lines = run.stderr.strip().splitlines()
         assert len(lines) == 1 and expected in lines[0], run.stderr
+
+
+def test_the_console_script_freezes_the_garbage_collector_once_the_command_is_done(tmp_path, monkeypatch):
+    # So that Python's teardown does not walk the pipeline's objects again and again (~1 s an ingest).
+    import gc
+
+    from a2r.cli import main
+
+    monkeypatch.setattr(sys, "argv", ["a2r", "curves", str(tmp_path / "missing.anim")])
+    gc.unfreeze()
+    try:
+        with pytest.raises(SystemExit) as exited:
+            main()
+        assert exited.value.code == 2  # the command's own exit code, unchanged
+        assert gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()
