@@ -28,13 +28,16 @@ EXIT_QUARANTINED = 3
 
 
 def main() -> None:
-    """The ``a2r`` console script: the CLI, then a quick exit.
+    """The ``a2r`` console script: the CLI, with less time in Python's garbage collector.
 
     The pipeline's commands import Prefect, MLflow and torch: some 370,000 objects that the
-    garbage collector would otherwise walk again and again while Python tears its modules down
-    (1.1-1.3 s of an ``a2r ingest`` here). Frozen, they are left to the OS. Exit handlers
+    collector walks whole again and again. At the default threshold of 700 new objects an
+    ``a2r ingest`` here spent 0.9-1.3 s collecting (~840 young and 6 full passes, mostly during the
+    imports), at 10,000 0.4 s. Once the command is done the objects are frozen, left to the OS
+    instead of walked again while Python tears its modules down (1.1-1.3 s more). Exit handlers
     (Prefect's server stop, the flushing of its logs and events) run as before, after this.
     """
+    gc.set_threshold(10_000, *gc.get_threshold()[1:])
     try:
         app(prog_name="a2r")
     finally:

@@ -97,18 +97,22 @@ def test_bad_input_exits_2_with_one_line_and_no_traceback(tmp_path, name, conten
         assert len(lines) == 1 and expected in lines[0], run.stderr
 
 
-def test_the_console_script_freezes_the_garbage_collector_once_the_command_is_done(tmp_path, monkeypatch):
-    # So that Python's teardown does not walk the pipeline's objects again and again (~1 s an ingest).
+def test_the_console_script_collects_garbage_less_often_and_freezes_it_once_done(tmp_path, monkeypatch):
+    # The pipeline's imports make ~370,000 objects the collector would walk again and again (~1 s
+    # of an ingest), and then once more while Python tears down at exit (~1 s more).
     import gc
 
     from a2r.cli import main
 
     monkeypatch.setattr(sys, "argv", ["a2r", "curves", str(tmp_path / "missing.anim")])
+    thresholds = gc.get_threshold()
     gc.unfreeze()
     try:
         with pytest.raises(SystemExit) as exited:
             main()
         assert exited.value.code == 2  # the command's own exit code, unchanged
+        assert gc.get_threshold() == (10_000, *thresholds[1:])
         assert gc.get_freeze_count() > 0
     finally:
         gc.unfreeze()
+        gc.set_threshold(*thresholds)
