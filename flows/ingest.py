@@ -17,7 +17,7 @@ from concurrent.futures.process import BrokenProcessPool
 from functools import cache, partial
 from pathlib import Path
 
-from prefect import Flow, flow, get_run_logger, task
+from prefect import Flow, get_run_logger, task
 from prefect.cache_policies import NO_CACHE
 from prefect.events import emit_event
 from prefect.futures import as_completed as prefect_completed
@@ -183,10 +183,35 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
     return summary
 
 
+def _refuse_in_a_worker_importing_main() -> None:
+    """Fail at once when a worker process runs the calling script's top level.
+
+    Processes started by "forkserver" or "spawn" import the parent's main script before they start
+    work. A script that calls ``run_ingest`` or the flow outside ``if __name__ == "__main__":``
+    would ingest again in each extraction process, wait there for the character lock its parent
+    holds, and both would hang until the lock's timeout. ``_inheriting`` is what multiprocessing itself checks to
+    refuse new processes at that point (no public name for it; without it this check does nothing).
+    """
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        raise RuntimeError(
+            "an ingest was started while a worker process imported the main script: a script that "
+            'runs an ingest (run_ingest or the ingest flow) must do so under `if __name__ == "__main__":`'
+        )
+
+
+class _IngestFlow(Flow):
+    """A flow that refuses to start in a worker process importing the main script, before Prefect
+    starts anything (a check in the body would come after an ephemeral server, left running)."""
+
+    def __call__(self, *args, **kwargs):
+        _refuse_in_a_worker_importing_main()
+        return super().__call__(*args, **kwargs)
+
+
 # The flow's outputs are the tables it writes; not persisting its return value also spares a
 # request to the server per run (which default result storage to use): 536 -> 521 ms median on the
 # bench delivery (30 interleaved runs each).
-@flow(name="ingest", persist_result=False)
+@partial(_IngestFlow, name="ingest", persist_result=False)
 def ingest(root: str = ".", character: str | None = None, shots: str | None = None, record_versions: bool = True, rehash: bool = False) -> list[IngestSummary]:
     """Ingest the deliveries of one character (or of every character in the registry).
 
@@ -231,22 +256,6 @@ def run_ingest(
     if processes := config.worker_processes():
         threading.Thread(target=extraction_pool, args=(processes,), name="start-extraction-processes", daemon=True).start()
     return _ingest_flow(config.workers)(str(paths.root), character, str(paths.shots) if shots is not None else None, record_versions, rehash)
-
-
-def _refuse_in_a_worker_importing_main() -> None:
-    """Fail at once when a worker process runs the calling script's top level.
-
-    Processes started by "forkserver" or "spawn" import the parent's main script before they start
-    work. A script that calls ``run_ingest`` outside ``if __name__ == "__main__":`` would ingest
-    again in each extraction process, wait there for the character lock its parent holds, and both
-    would hang until the lock's timeout. ``_inheriting`` is what multiprocessing itself checks to
-    refuse new processes at that point (no public name for it; without it this check does nothing).
-    """
-    if getattr(multiprocessing.current_process(), "_inheriting", False):
-        raise RuntimeError(
-            "run_ingest was called while a worker process imported the main script: a script that "
-            'runs an ingest must call run_ingest under `if __name__ == "__main__":`'
-        )
 
 
 @cache

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+import psutil
 import pytest
 
 from a2r.ingest import ProjectPaths
@@ -105,19 +106,34 @@ def test_two_ingests_at_once_end_with_a_consistent_table(tmp_path):
 SCRIPT = """\
 from a2r.env import use_embedded_defaults
 use_embedded_defaults({root!r})
-from flows.ingest import run_ingest
+from flows.ingest import ingest, run_ingest
 {call}
 """
 
 
-def test_a_script_that_ingests_outside_a_main_guard_fails_at_once_with_the_fix(tmp_path):
+def prefect_servers_left(root: Path) -> list[psutil.Process]:
+    """Processes still running with this project's Prefect home (ephemeral servers), a few seconds on."""
+    home = str(root / ".a2r" / "prefect")
+    found = []
+    for process in psutil.process_iter():
+        try:
+            if process.environ().get("PREFECT_HOME") == home:
+                found.append(process)
+        except psutil.Error:  # gone meanwhile, or not ours to read
+            continue
+    return psutil.wait_procs(found, timeout=15)[1]
+
+
+@pytest.mark.parametrize("entry", ["run_ingest", "ingest"])
+def test_a_script_that_ingests_outside_a_main_guard_fails_at_once(tmp_path, entry):
     # The extraction processes import the script again: unguarded, each would ingest too and wait
-    # for the lock its parent holds (both hung until the lock's timeout, 600 s).
+    # for the lock its parent holds (both hung until the lock's timeout, 600 s). Called as the
+    # flow itself, each would also have started a Prefect server of its own, left running.
     root = write_project(tmp_path / "show")
     for i in range(2):  # more than one shot: the worker processes extract them
         write_shot(root, f"sh{i:03d}", seed=i)
     script = tmp_path / "ingest_toy.py"
-    call = f"run_ingest({str(root)!r}, 'toy', record_versions=False)"
+    call = f"{entry}({str(root)!r}, 'toy', record_versions=False)"
 
     def run_script() -> subprocess.CompletedProcess:
         return subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=240, env=a2r_env(root), cwd=tmp_path)
@@ -125,9 +141,10 @@ def test_a_script_that_ingests_outside_a_main_guard_fails_at_once_with_the_fix(t
     script.write_text(SCRIPT.format(root=str(root), call=call))
     unguarded = run_script()
     assert unguarded.returncode != 0
-    assert 'must call run_ingest under `if __name__ == "__main__":`' in unguarded.stderr
+    assert 'must do so under `if __name__ == "__main__":`' in unguarded.stderr
     paths = ProjectPaths.at(root)
     assert not paths.frames_table("toy").exists() and not list(paths.quarantine.glob("toy/*.json"))
+    assert not prefect_servers_left(root)
 
     script.write_text(SCRIPT.format(root=str(root), call=f'if __name__ == "__main__":\n    {call}'))
     guarded = run_script()
