@@ -16,6 +16,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from functools import cache, partial
 from pathlib import Path
+from typing import Any
 
 from prefect import Flow, get_run_logger, task
 from prefect.cache_policies import NO_CACHE
@@ -189,8 +190,9 @@ def _refuse_in_a_worker_importing_main() -> None:
     Processes started by "forkserver" or "spawn" import the parent's main script before they start
     work. A script that calls ``run_ingest`` or the flow outside ``if __name__ == "__main__":``
     would ingest again in each extraction process, wait there for the character lock its parent
-    holds, and both would hang until the lock's timeout. ``_inheriting`` is what multiprocessing itself checks to
-    refuse new processes at that point (no public name for it; without it this check does nothing).
+    holds, and both would hang until the lock's timeout. ``_inheriting`` is what multiprocessing
+    itself checks to refuse new processes at that point (no public name for it; without it this
+    check does nothing).
     """
     if getattr(multiprocessing.current_process(), "_inheriting", False):
         raise RuntimeError(
@@ -203,7 +205,7 @@ class _IngestFlow(Flow):
     """A flow that refuses to start in a worker process importing the main script, before Prefect
     starts anything (a check in the body would come after an ephemeral server, left running)."""
 
-    def __call__(self, *args, **kwargs):
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
         _refuse_in_a_worker_importing_main()
         return super().__call__(*args, **kwargs)
 
