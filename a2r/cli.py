@@ -21,7 +21,8 @@ from a2r.keyreduce import reduce_clip
 if TYPE_CHECKING:  # the CLI imports the pipeline only in the commands that run it
     from a2r.ingest import IngestSummary
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="Audio2Rig: audio to keys on your rig's own controllers.")
+# Markdown: help paragraphs flow to the terminal's width (in "rich" mode they keep the docstrings' line breaks).
+app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode="markdown", help="Audio2Rig: audio to keys on your rig's own controllers.")
 console = Console()
 EXIT_BAD_INPUT = 2
 EXIT_QUARANTINED = 3
@@ -265,8 +266,8 @@ def train(
 ) -> None:
     """Train the three nets of each region on the ingested shots, evaluate on held-out shots, log to MLflow.
 
-    Writes metrics/<character>-<region>.json, plots/<character>-<region>/ and the model bundle in
-    models/<character>-<region>/; a rerun after an interruption resumes from the last checkpoint.
+    Writes `metrics/<character>-<region>.json`, `plots/<character>-<region>/` and the model bundle
+    in `models/<character>-<region>/`; a rerun after an interruption resumes from the last checkpoint.
     """
     from a2r.config import ConfigError
     from a2r.dataset import DataError

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -51,6 +52,14 @@ def test_a_figures_table_reads_whole_at_80_columns():
     text = out.getvalue()
     assert "…" not in text and max(len(line) for line in text.splitlines()) <= 80
     assert all(name in text for name in names) and all(label.strip() in text and all(c in text for c in cells) for label, cells in rows)
+
+
+def test_help_flows_each_paragraph_to_the_terminal_width():
+    # Docstrings break their lines at the source's width; help text is rewrapped to the terminal's.
+    # The first paragraph is always joined; this is about the ones after it.
+    wide = subprocess.run([sys.executable, "-m", "a2r", "train", "--help"], capture_output=True, text=True, timeout=60, env={**os.environ, "COLUMNS": "200"})
+    assert wide.returncode == 0, wide.stderr
+    assert any("Writes metrics/<character>-<region>.json" in line and "resumes from the last checkpoint." in line for line in wide.stdout.splitlines())
 
 
 @pytest.mark.parametrize("suffix", [".anim", ".json", ".ma"])
