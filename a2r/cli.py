@@ -19,7 +19,7 @@ from a2r.formats import ParseError, read_curves, write_curves
 from a2r.keyreduce import reduce_clip
 
 if TYPE_CHECKING:  # the CLI imports the pipeline only in the commands that run it
-    from a2r.ingest import IngestSummary
+    from a2r.ingest import IngestPlan, IngestSummary
 
 # Markdown: help paragraphs flow to the terminal's width (in "rich" mode they keep the docstrings' line breaks).
 app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode="markdown", help="Audio2Rig: audio to keys on your rig's own controllers.")
@@ -140,11 +140,14 @@ def ingest(
     root: Annotated[Path, typer.Option(help="Project folder (registry/, params.yaml, data/).")] = Path("."),
     record: Annotated[bool, typer.Option("--dvc/--no-dvc", help="Record the new data versions with DVC.")] = True,
     rehash: Annotated[bool, typer.Option(help="Read every delivered file again, even those whose size and mtime say unchanged.")] = False,
+    dry_run: Annotated[bool, typer.Option(help="Only list the shots an ingest would extract, skip and remove; write nothing.")] = False,
 ) -> None:
     """Validate delivered shots into the character tables; quarantine bad shots with a report.
 
     Exit code 0 when every shot was accepted, 3 when some are quarantined (the rest are ingested),
-    2 on a usage, registry or params error.
+    2 on a usage, registry or params error. A dry run compares the deliveries with the tables
+    (seconds faster: no Prefect, nothing extracted) and exits 0; problems only extraction finds
+    are not known to it.
     """
     from a2r.config import ConfigError, IngestConfig, load_params, section
     from a2r.env import use_embedded_defaults
@@ -152,7 +155,6 @@ def ingest(
     from a2r.rig import RegistryError, load_registry
 
     paths = ProjectPaths.at(root, shots)
-    use_embedded_defaults(paths.root)
     try:
         section(load_params(paths.root / "params.yaml"), "ingest", IngestConfig)
         registry = load_registry(paths.registry)
@@ -163,6 +165,13 @@ def ingest(
     if not paths.shots.is_dir():
         _fail(f"{paths.shots}: no deliveries folder")
 
+    if dry_run:
+        from a2r.ingest import delivered_characters, plan_ingest
+
+        print_plans([plan_ingest(paths, n, rehash) for n in ([character] if character else delivered_characters(paths, registry))])
+        return
+
+    use_embedded_defaults(paths.root)
     from flows.ingest import run_ingest
 
     summaries = run_ingest(paths.root, character, shots, record, rehash)
@@ -216,6 +225,30 @@ def figures_table(title: str, names: list[str], rows: Iterable[tuple[str, list[s
 def ingest_table(summaries: list[IngestSummary]) -> Table:
     """The ingest summary, a column per character."""
     return figures_table("ingest", [s.character for s in summaries], ((label, [f"{figure(s):,}" for s in summaries]) for label, figure in INGEST_ROWS))
+
+
+# The rows of the dry run's table: (label, the word naming its shots below the table or None
+# to leave them unnamed, the plan's shots).
+PLAN_ROWS = (
+    ("new", "new", lambda p: [d.shot_id for d in p.new]),
+    ("changed (extracted again)", "changed", lambda p: [d.shot_id for d in p.changed]),
+    ("unchanged, skipped", None, lambda p: [d.shot_id for d in p.unchanged]),
+    ("unchanged, still quarantined", "still quarantined", lambda p: [d.shot_id for d in p.unchanged_quarantined]),
+    ("removed (no longer delivered)", "removed", lambda p: p.removed),
+)
+
+
+def print_plans(plans: list[IngestPlan]) -> None:
+    """What an ingest would do, a column per character, then the shots it would touch by name."""
+    rows = [(label, [f"{len(shots(p)):,}" for p in plans]) for label, _, shots in PLAN_ROWS]
+    console.print(figures_table("ingest --dry-run: nothing written", [p.character for p in plans], rows))
+    for plan in plans:
+        for _, word, shots in PLAN_ROWS:
+            if word and (named := shots(plan)):
+                console.print(f"{word} {plan.character}: {', '.join(named)}", markup=False, highlight=False)
+        for delivery in plan.extract:
+            for problem in delivery.problems:  # found from the layout alone: the ingest will quarantine these
+                console.print(f"will quarantine {plan.character}/{delivery.shot_id}: {problem}", markup=False, highlight=False)
 
 
 # The rows of the train/evaluate table: (metric key, label, format).

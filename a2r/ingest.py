@@ -108,6 +108,17 @@ class IngestPlan:
     unchanged_quarantined: list[Delivery]
     removed: list[str]
     stats: dict[str, FileStats | None]  # by shot id, taken before any read
+    known: frozenset[str]  # shot ids the last ingest stored, accepted or quarantined
+
+    @property
+    def new(self) -> list[Delivery]:
+        """Shots to extract that no ingest has seen."""
+        return [d for d in self.extract if d.shot_id not in self.known]
+
+    @property
+    def changed(self) -> list[Delivery]:
+        """Shots to extract again: their files changed, or their stored rows are missing."""
+        return [d for d in self.extract if d.shot_id in self.known]
 
 
 def _stored_hash(path: Path) -> tuple[str | None, str | None]:
@@ -145,7 +156,12 @@ def plan_ingest(paths: ProjectPaths, character: str, rehash: bool = False) -> In
             extract.append(d)
     present = {d.shot_id for d in deliveries}
     removed = sorted((set(accepted) | set(quarantined)) - present - {None})
-    return IngestPlan(character, extract, unchanged, unchanged_bad, removed, stats)
+    return IngestPlan(character, extract, unchanged, unchanged_bad, removed, stats, frozenset(seen - {None}))
+
+
+def delivered_characters(paths: ProjectPaths, registry: Mapping[str, Character]) -> list[str]:
+    """The registry's characters that have a deliveries folder, sorted: what an ingest of all takes."""
+    return sorted(n for n in registry if (paths.shots / n).is_dir())
 
 
 def _hashed(delivery: Delivery, remembered: str | None) -> Delivery:

@@ -32,6 +32,7 @@ from a2r.ingest import (
     IngestSummary,
     ProjectPaths,
     character_lock,
+    delivered_characters,
     extract_and_store,
     forget_shot,
     plan_ingest,
@@ -223,7 +224,7 @@ def ingest(root: str = ".", character: str | None = None, shots: str | None = No
     paths = ProjectPaths.at(root, shots)
     config = section(load_params(paths.root / "params.yaml"), "ingest", IngestConfig)
     registry = load_registry(paths.registry)
-    names = [character] if character else sorted(n for n in registry if (paths.shots / n).is_dir())
+    names = [character] if character else delivered_characters(paths, registry)
     summaries = [ingest_character(paths, registry[n], config, rehash) for n in names]
     if record_versions:
         for line in record(paths, config.lock_timeout_s):

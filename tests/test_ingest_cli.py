@@ -69,6 +69,45 @@ def test_exit_codes_and_summary(tmp_path):
     assert missing.returncode == 2 and "no such registry directory" in missing.stderr and "Traceback" not in missing.stderr
 
 
+def written_state(root: Path) -> dict[str, tuple[int, bytes]]:
+    """Every file an ingest writes (tables, quarantine, local state), with its mtime and bytes."""
+    return {str(p.relative_to(root)): (p.stat().st_mtime_ns, p.read_bytes()) for folder in ("data/tables", "data/quarantine", ".a2r") for p in (root / folder).rglob("*") if p.is_file()}
+
+
+def test_a_dry_run_names_what_an_ingest_would_do_and_writes_nothing(tmp_path):
+    root = write_project(tmp_path / "show")
+    for i in range(3):
+        write_shot(root, f"sh{i:03d}", seed=i)
+    first = a2r(root, "--dry-run")
+    assert first.returncode == 0, first.stderr
+    assert summary_figures(first.stdout)["new"] == ["3"] and "new toy: sh000, sh001, sh002" in first.stdout
+    assert not (root / ".a2r").exists() and not (root / "data" / "tables").exists()  # not even Prefect's home
+
+    assert a2r(root, "--no-dvc").returncode == 0
+    shots = root / "data" / "shots" / "toy"
+    shutil.rmtree(shots / "sh002")
+    shutil.copytree(shots / "sh000", shots / "sh005")
+    with (shots / "sh001" / "shot.yaml").open("a") as f:
+        f.write("# retimed\n")
+    (shots / "sh009").mkdir()
+    shutil.copy(shots / "sh000" / "shot.yaml", shots / "sh009")  # no audio, no curves
+    before = written_state(root)
+    planned = a2r(root, "--dry-run")
+    assert planned.returncode == 0, planned.stderr
+    figures = summary_figures(planned.stdout)
+    assert figures["new"] == ["2"] and figures["changed (extracted again)"] == ["1"] and figures["unchanged, skipped"] == ["1"]
+    assert figures["removed (no longer delivered)"] == ["1"] and figures["unchanged, still quarantined"] == ["0"]
+    assert "new toy: sh005, sh009" in planned.stdout and "changed toy: sh001" in planned.stdout and "removed toy: sh002" in planned.stdout
+    assert "will quarantine toy/sh009" in planned.stdout and "missing audio file" in planned.stdout
+    assert written_state(root) == before
+
+    done = a2r(root, "--no-dvc")  # the ingest does what the dry run said
+    assert done.returncode == 3, done.stdout + done.stderr
+    figures = summary_figures(done.stdout)
+    assert figures["extracted (new or changed)"] == ["3"] and figures["unchanged, skipped"] == ["1"] and figures["removed (no longer delivered)"] == ["1"]
+    assert "quarantined toy/sh009" in done.stdout
+
+
 def test_rehash_reads_files_whose_size_and_mtime_say_unchanged(tmp_path):
     root = write_project(tmp_path / "show")
     audio = write_shot(root, "sh010", seed=1) / "audio.wav"
