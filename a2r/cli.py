@@ -3,6 +3,7 @@ exit with code 2 and one line naming the file, line and problem (no traceback)."
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import json
 from collections import Counter
@@ -19,7 +20,7 @@ from a2r.formats import ParseError, read_curves, write_curves
 from a2r.keyreduce import reduce_clip
 
 if TYPE_CHECKING:  # the CLI imports the pipeline only in the commands that run it
-    from a2r.ingest import IngestPlan, IngestSummary
+    from a2r.ingest import IngestPlan, IngestSummary, ProjectPaths
 
 # Markdown: help paragraphs flow to the terminal's width (in "rich" mode they keep the docstrings' line breaks).
 app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode="markdown", help="Audio2Rig: audio to keys on your rig's own controllers.")
@@ -141,6 +142,7 @@ def ingest(
     record: Annotated[bool, typer.Option("--dvc/--no-dvc", help="Record the new data versions with DVC.")] = True,
     rehash: Annotated[bool, typer.Option(help="Read every delivered file again, even those whose size and mtime say unchanged.")] = False,
     dry_run: Annotated[bool, typer.Option(help="Only list the shots an ingest would extract, skip and remove; write nothing.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary (or the dry run's plan) as JSON instead of tables.")] = False,
 ) -> None:
     """Validate delivered shots into the character tables; quarantine bad shots with a report.
 
@@ -168,19 +170,25 @@ def ingest(
     if dry_run:
         from a2r.ingest import delivered_characters, plan_ingest
 
-        print_plans([plan_ingest(paths, n, rehash) for n in ([character] if character else delivered_characters(paths, registry))])
+        plans = [plan_ingest(paths, n, rehash) for n in ([character] if character else delivered_characters(paths, registry))]
+        if as_json:
+            typer.echo(json.dumps({"dry_run": True, "characters": [plan_json(p) for p in plans]}, indent=1))
+        else:
+            print_plans(plans)
         return
 
     use_embedded_defaults(paths.root)
     from flows.ingest import run_ingest
 
     summaries = run_ingest(paths.root, character, shots, record, rehash)
+    exit_code = EXIT_QUARANTINED if any(s.quarantined for s in summaries) else 0
+    if as_json:
+        typer.echo(json.dumps({"exit_code": exit_code, "characters": [summary_json(s, paths) for s in summaries]}, indent=1))
+        raise typer.Exit(exit_code)
     console.print(ingest_table(summaries))
     for s in summaries:
         for shot_id, lines in s.quarantined.items():
-            report = paths.quarantine_report(s.character, shot_id)
-            shown = report.relative_to(paths.root) if report.is_relative_to(paths.root) else report
-            console.print(f"[bold red]quarantined[/] {s.character}/{shot_id} -> {shown}")
+            console.print(f"[bold red]quarantined[/] {s.character}/{shot_id} -> {_shown(paths, paths.quarantine_report(s.character, shot_id))}")
             for line in lines:
                 console.print(f"  {line}", markup=False, highlight=False)
         for controller, why in s.dropped.items():
@@ -192,8 +200,7 @@ def ingest(
         for note, shot_ids in by_note.items():
             shown = ", ".join(shot_ids[:3]) + (f" and {len(shot_ids) - 3} more" if len(shot_ids) > 3 else "")
             console.print(f"note {s.character}: {note} ({shown})", markup=False, highlight=False)
-    if any(s.quarantined for s in summaries):
-        raise typer.Exit(EXIT_QUARANTINED)
+    raise typer.Exit(exit_code)
 
 
 # The rows of the ingest summary: (label, a character's figure); the dropped controllers are
@@ -227,23 +234,41 @@ def ingest_table(summaries: list[IngestSummary]) -> Table:
     return figures_table("ingest", [s.character for s in summaries], ((label, [f"{figure(s):,}" for s in summaries]) for label, figure in INGEST_ROWS))
 
 
-# The rows of the dry run's table: (label, the word naming its shots below the table or None
-# to leave them unnamed, the plan's shots).
+# The rows of the dry run's table: (its key in the JSON plan, label, the word naming its shots
+# below the table or None to leave them unnamed, the plan's shots).
 PLAN_ROWS = (
-    ("new", "new", lambda p: [d.shot_id for d in p.new]),
-    ("changed (extracted again)", "changed", lambda p: [d.shot_id for d in p.changed]),
-    ("unchanged, skipped", None, lambda p: [d.shot_id for d in p.unchanged]),
-    ("unchanged, still quarantined", "still quarantined", lambda p: [d.shot_id for d in p.unchanged_quarantined]),
-    ("removed (no longer delivered)", "removed", lambda p: p.removed),
+    ("new", "new", "new", lambda p: [d.shot_id for d in p.new]),
+    ("changed", "changed (extracted again)", "changed", lambda p: [d.shot_id for d in p.changed]),
+    ("unchanged", "unchanged, skipped", None, lambda p: [d.shot_id for d in p.unchanged]),
+    ("unchanged_quarantined", "unchanged, still quarantined", "still quarantined", lambda p: [d.shot_id for d in p.unchanged_quarantined]),
+    ("removed", "removed (no longer delivered)", "removed", lambda p: p.removed),
 )
+
+
+def _shown(paths: ProjectPaths, path: Path) -> Path:
+    """A path as the user reads it: relative to the project when it is inside it."""
+    return path.relative_to(paths.root) if path.is_relative_to(paths.root) else path
+
+
+def summary_json(summary: IngestSummary, paths: ProjectPaths) -> dict:
+    """One character's ingest summary for scripts, with each quarantined shot's report file."""
+    reports = {shot_id: _shown(paths, paths.quarantine_report(summary.character, shot_id)).as_posix() for shot_id in summary.quarantined}
+    return {**dataclasses.asdict(summary), "changed": summary.changed, "quarantine_reports": reports}
+
+
+def plan_json(plan: IngestPlan) -> dict:
+    """One character's dry run for scripts: the shots of each row of its table, and the layout problems."""
+    shots = {key: named(plan) for key, _, _, named in PLAN_ROWS}
+    problems = {d.shot_id: [str(p) for p in d.problems] for d in plan.extract if d.problems}
+    return {"character": plan.character, **shots, "layout_problems": problems}
 
 
 def print_plans(plans: list[IngestPlan]) -> None:
     """What an ingest would do, a column per character, then the shots it would touch by name."""
-    rows = [(label, [f"{len(shots(p)):,}" for p in plans]) for label, _, shots in PLAN_ROWS]
+    rows = [(label, [f"{len(shots(p)):,}" for p in plans]) for _, label, _, shots in PLAN_ROWS]
     console.print(figures_table("ingest --dry-run: nothing written", [p.character for p in plans], rows))
     for plan in plans:
-        for _, word, shots in PLAN_ROWS:
+        for _, _, word, shots in PLAN_ROWS:
             if word and (named := shots(plan)):
                 console.print(f"{word} {plan.character}: {', '.join(named)}", markup=False, highlight=False)
         for delivery in plan.extract:

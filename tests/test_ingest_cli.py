@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -106,6 +107,26 @@ def test_a_dry_run_names_what_an_ingest_would_do_and_writes_nothing(tmp_path):
     figures = summary_figures(done.stdout)
     assert figures["extracted (new or changed)"] == ["3"] and figures["unchanged, skipped"] == ["1"] and figures["removed (no longer delivered)"] == ["1"]
     assert "quarantined toy/sh009" in done.stdout
+
+
+def test_json_output_for_scripts(tmp_path):
+    root = write_project(tmp_path / "show")
+    write_shot(root, "sh010", seed=1)
+    bad = write_shot(root, "sh020", seed=2)
+    (bad / "shot.yaml").write_text("emotion: smug\n")
+    run = a2r(root, "--no-dvc", "--json")
+    assert run.returncode == 3, run.stderr
+    out = json.loads(run.stdout)  # the whole of stdout: the progress bar and warnings are on stderr
+    assert out["exit_code"] == 3 and [c["character"] for c in out["characters"]] == ["toy"]
+    toy = out["characters"][0]
+    report = json.loads((root / "data" / "tables" / "toy.report.json").read_text())
+    assert toy["accepted"] == ["sh010"] == report["accepted"] and toy["table_digest"] == report["table_digest"]
+    assert toy["controller_frames"] == report["controller_frames"] > 0 and toy["changed"] == ["sh010"]
+    assert any("smug" in line for line in toy["quarantined"]["sh020"]) and toy["quarantine_reports"] == {"sh020": "data/quarantine/toy/sh020.json"}
+    assert set(toy["dropped"]) == {"ear_ctl.wiggle", "lid_ctl.blink"}
+
+    plan = json.loads(a2r(root, "--dry-run", "--json").stdout)
+    assert plan == {"dry_run": True, "characters": [{"character": "toy", "new": [], "changed": [], "unchanged": ["sh010"], "unchanged_quarantined": ["sh020"], "removed": [], "layout_problems": {}}]}
 
 
 def test_rehash_reads_files_whose_size_and_mtime_say_unchanged(tmp_path):
