@@ -166,6 +166,8 @@ def ingest(
         _fail(f"unknown character {character!r}; the registry has: {', '.join(sorted(registry)) or 'none'}")
     if not paths.shots.is_dir():
         _fail(f"{paths.shots}: no deliveries folder")
+    if character is not None and not (paths.shots / character).is_dir():  # a mistake (a share not mounted), not a delivery of no shots
+        _fail(f"{paths.shots / character}: no deliveries folder for character {character!r}")
 
     if dry_run:
         from a2r.ingest import delivered_characters, plan_ingest

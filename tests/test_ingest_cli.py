@@ -62,6 +62,11 @@ def test_exit_codes_and_summary(tmp_path):
 
     unknown = a2r(root, "--character", "nobody")
     assert unknown.returncode == 2 and "unknown character 'nobody'" in unknown.stderr and "Traceback" not in unknown.stderr
+    (root / "registry" / "zed.yaml").write_text((root / "registry" / "toy.yaml").read_text().replace("character: toy", "character: zed"))
+    for args in ((), ("--dry-run",)):  # registered, but nothing delivered for it
+        undelivered = a2r(root, "--character", "zed", *args)
+        assert undelivered.returncode == 2 and "no deliveries folder for character 'zed'" in undelivered.stderr and "Traceback" not in undelivered.stderr
+    (root / "registry" / "zed.yaml").unlink()
     (root / "registry" / "toy.yaml").write_text("character: toy\nfps: 24\nbogus: 1\n")
     broken = a2r(root)
     assert broken.returncode == 2 and "toy.yaml:3" in broken.stderr and "Traceback" not in broken.stderr
