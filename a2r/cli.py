@@ -153,7 +153,7 @@ def ingest(
     """
     from a2r.config import ConfigError, IngestConfig, load_params, section
     from a2r.env import use_embedded_defaults
-    from a2r.ingest import ProjectPaths
+    from a2r.ingest import ProjectPaths, delivered_characters, plan_ingest, unregistered_folders
     from a2r.rig import RegistryError, load_registry
 
     paths = ProjectPaths.at(root, shots)
@@ -168,11 +168,15 @@ def ingest(
         _fail(f"{paths.shots}: no deliveries folder")
     if character is not None and not (paths.shots / character).is_dir():  # a mistake (a share not mounted), not a delivery of no shots
         _fail(f"{paths.shots / character}: no deliveries folder for character {character!r}")
+    names = [character] if character else delivered_characters(paths, registry)
+    if character is None:
+        for folder in unregistered_folders(paths, registry):
+            typer.echo(f"warning: {_shown(paths, folder)}: no character {folder.name!r} in the registry, so its shots are not ingested", err=True)
+    if not names:
+        _fail(f"nothing to ingest: no folder of {_shown(paths, paths.shots)} is named after a character of the registry")
 
     if dry_run:
-        from a2r.ingest import delivered_characters, plan_ingest
-
-        plans = [plan_ingest(paths, n, rehash) for n in ([character] if character else delivered_characters(paths, registry))]
+        plans = [plan_ingest(paths, n, rehash) for n in names]
         if as_json:
             typer.echo(json.dumps({"dry_run": True, "characters": [plan_json(p) for p in plans]}, indent=1))
         else:

@@ -164,6 +164,12 @@ def delivered_characters(paths: ProjectPaths, registry: Mapping[str, Character])
     return sorted(n for n in registry if (paths.shots / n).is_dir())
 
 
+def unregistered_folders(paths: ProjectPaths, registry: Mapping[str, Character]) -> list[Path]:
+    """Folders of the deliveries named after no character of the registry (a typo, a character not
+    registered yet): an ingest of all leaves their shots out, so the wrangler must be told."""
+    return sorted(p for p in paths.shots.iterdir() if p.is_dir() and not p.name.startswith(".") and p.name not in registry)
+
+
 def _hashed(delivery: Delivery, remembered: str | None) -> Delivery:
     return replace(delivery, content_sha256=remembered) if remembered is not None else delivery.hashed()
 

@@ -67,6 +67,12 @@ def test_exit_codes_and_summary(tmp_path):
         undelivered = a2r(root, "--character", "zed", *args)
         assert undelivered.returncode == 2 and "no deliveries folder for character 'zed'" in undelivered.stderr and "Traceback" not in undelivered.stderr
     (root / "registry" / "zed.yaml").unlink()
+    (root / "data" / "shots" / "tyo" / "sh001").mkdir(parents=True)  # a typo of the character's name
+    stray = a2r(root, "--dry-run")
+    assert stray.returncode == 0 and "data/shots/tyo: no character 'tyo' in the registry, so its shots are not ingested" in stray.stderr
+    shutil.rmtree(root / "data" / "shots" / "toy")
+    nothing = a2r(root, "--dry-run")
+    assert nothing.returncode == 2 and "nothing to ingest: no folder of data/shots is named after a character" in nothing.stderr
     (root / "registry" / "toy.yaml").write_text("character: toy\nfps: 24\nbogus: 1\n")
     broken = a2r(root)
     assert broken.returncode == 2 and "toy.yaml:3" in broken.stderr and "Traceback" not in broken.stderr
