@@ -334,7 +334,7 @@ def train(
     in `models/<character>-<region>/`; a rerun after an interruption resumes from the last checkpoint.
     """
     from a2r.config import ConfigError
-    from a2r.dataset import DataError
+    from a2r.dataset import DataError, region_tables
     from a2r.env import use_embedded_defaults
     from a2r.experiment import Settings
 
@@ -342,13 +342,19 @@ def train(
 
     root = root.resolve()
     use_embedded_defaults(root)
-    _, regions = _character(root, character, region)
+    rig, regions = _character(root, character, region)
     try:
-        Settings.from_params(root)
+        settings = Settings.from_params(root)
     except ConfigError as exc:
         _fail(str(exc).splitlines()[0])
-    if not ProjectPaths.at(root).frames_table(character).is_file():
-        _fail(f"{ProjectPaths.at(root).frames_table(character)}: no table for {character!r}; run `a2r ingest` first")
+    paths = ProjectPaths.at(root)
+    if not paths.frames_table(character).is_file():
+        _fail(f"{paths.frames_table(character)}: no table for {character!r}; run `a2r ingest` first")
+    try:  # what the tables alone can tell, before a flow starts (and logs the error with its traceback)
+        for name in regions:
+            region_tables(paths, rig, name, settings.train.val_share)
+    except DataError as exc:
+        _fail(str(exc))
 
     from flows.train import run_training
 

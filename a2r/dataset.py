@@ -94,6 +94,39 @@ def read_phones(path: Path, offset_s: float = 0.0) -> list[tuple[float, float, s
     return [(float(p["start"]) - offset_s, float(p["end"]) - offset_s, str(p["phone"])) for p in document["phones"]]
 
 
+def _role(split: Split, shot: str, holdout: bool) -> str | None:
+    # A shot the split names keeps its side even if marked held out since: a model is never scored on a shot it trained on.
+    return split.role(shot) or ("test" if holdout else None)
+
+
+def region_tables(
+    paths: ProjectPaths, character: Character, region: str, val_share: float, split: Split | None = None
+) -> tuple[pd.DataFrame, pd.DataFrame, list[str], Split]:
+    """The region's rows of the character's tables, its keyed controllers and the split, read from
+    the tables alone (no audio): raises DataError for anything that would stop training, so the
+    CLI can say so before it starts a flow.
+
+    The shots not held out are split as ``split`` says, else by their names' hash and ``val_share``.
+    """
+    name = character.character
+    frames_path, shots_path = paths.frames_table(name), paths.shots_table(name)
+    if not frames_path.is_file() or not shots_path.is_file():
+        raise DataError(f"no tables for {name!r} in {paths.tables}: run `a2r ingest` first")
+    wanted = character.region_controllers(region)
+    frames = pd.read_parquet(frames_path, filters=[("controller", "in", wanted)])
+    shots = pd.read_parquet(shots_path).sort_values("shot").reset_index(drop=True)
+    controllers = [c for c in wanted if c in set(frames["controller"].unique())]
+    if not controllers:
+        raise DataError(f"{name} {region}: none of the region's controllers is keyed in any shot")
+    if not shots["holdout"].any():
+        raise DataError(f"{name}: no shot is marked `holdout: true` in its shot.yaml; evaluation needs whole held-out shots")
+    split = split or Split.by_hash(shots.loc[~shots["holdout"], "shot"].tolist(), val_share)
+    roles = [_role(split, shot, holdout) for shot, holdout in zip(shots["shot"], shots["holdout"])]
+    if "train" not in roles or "val" not in roles:
+        raise DataError(f"{name}: {roles.count('train')} training and {roles.count('val')} validation shots; need at least one of each")
+    return frames, shots, controllers, split
+
+
 def load_region(
     paths: ProjectPaths,
     character: Character,
@@ -111,17 +144,7 @@ def load_region(
     (a trained model's own), else with statistics measured on the training shots.
     """
     name = character.character
-    frames_path, shots_path = paths.frames_table(name), paths.shots_table(name)
-    if not frames_path.is_file() or not shots_path.is_file():
-        raise DataError(f"no tables for {name!r} in {paths.tables}: run `a2r ingest` first")
-    wanted = character.region_controllers(region)
-    frames = pd.read_parquet(frames_path, filters=[("controller", "in", wanted)])
-    shots = pd.read_parquet(shots_path).sort_values("shot").reset_index(drop=True)
-    controllers = [c for c in wanted if c in set(frames["controller"].unique())]
-    if not controllers:
-        raise DataError(f"{name} {region}: none of the region's controllers is keyed in any shot")
-    if not shots["holdout"].any():
-        raise DataError(f"{name}: no shot is marked `holdout: true` in its shot.yaml; evaluation needs whole held-out shots")
+    frames, shots, controllers, split = region_tables(paths, character, region, val_share, split)
     ranges = np.array([(character.controller(c).min, character.controller(c).max) for c in controllers])
     span = ranges[:, 1] - ranges[:, 0]
     emotions = emotion_columns(character.emotions)
@@ -130,10 +153,8 @@ def load_region(
     by_shot = dict(tuple(frames.groupby("shot", sort=False)))
 
     data: dict[str, list[ShotData]] = {"train": [], "val": [], "test": []}
-    split = split or Split.by_hash(shots.loc[~shots["holdout"], "shot"].tolist(), val_share)
     for shot in track(shots.itertuples(index=False), len(shots), f"features {name} {region}"):
-        # A shot the split names keeps its side even if marked held out since: a model is never scored on a shot it trained on.
-        role = split.role(shot.shot) or ("test" if shot.holdout else None)
+        role = _role(split, shot.shot, shot.holdout)
         if role is None:
             continue
         rows = by_shot[shot.shot]
@@ -156,8 +177,6 @@ def load_region(
             offset_s=float(shot.audio_offset_s),
         )
         data[role].append(item)
-    if not data["train"] or not data["val"]:
-        raise DataError(f"{name}: {len(data['train'])} training and {len(data['val'])} validation shots; need at least one of each")
 
     stats = mel_stats or MelStats.fit([s.windows for s in data["train"]])
     for shot in data["train"] + data["val"] + data["test"]:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -217,3 +219,7 @@ def test_tables_without_a_held_out_shot_are_refused_by_name(trainable_project, t
     settings = Settings.from_params(root)
     with pytest.raises(DataError, match="no shot is marked `holdout: true`"):
         load_region(paths, load_registry(root / "registry")["mira"], "mouth", settings.features, settings.train.val_share, feature_cache(root))
+    # a2r train says so in one line before any flow runs: no task's traceback, no Prefect error log
+    run = subprocess.run([sys.executable, "-m", "a2r", "train", "mira", "--root", str(root)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and "no shot is marked `holdout: true`" in run.stderr
+    assert "Traceback" not in run.stderr and "ERROR" not in run.stderr and len(run.stderr.splitlines()) == 1
