@@ -336,8 +336,7 @@ def train(
     from a2r.config import ConfigError
     from a2r.dataset import DataError, region_tables
     from a2r.env import use_embedded_defaults
-    from a2r.experiment import Settings
-
+    from a2r.experiment import RunPaths, Settings, TrainingBusy, training_lock
     from a2r.ingest import ProjectPaths
 
     root = root.resolve()
@@ -350,17 +349,19 @@ def train(
     paths = ProjectPaths.at(root)
     if not paths.frames_table(character).is_file():
         _fail(f"{paths.frames_table(character)}: no table for {character!r}; run `a2r ingest` first")
-    try:  # what the tables alone can tell, before a flow starts (and logs the error with its traceback)
+    try:  # what the tables and locks can tell, before a flow starts (and logs the error with its traceback)
         for name in regions:
             region_tables(paths, rig, name, settings.train.val_share)
-    except DataError as exc:
+            with training_lock(RunPaths(root, character, name)):
+                pass
+    except (DataError, TrainingBusy) as exc:
         _fail(str(exc))
 
     from flows.train import run_training
 
     try:
         results = run_training(root, character, regions)
-    except DataError as exc:
+    except (DataError, TrainingBusy) as exc:
         _fail(str(exc))
     console.print(metrics_table(f"{character}: held-out shots (values as a share of each controller's range)", [(r.region, r.metrics) for r in results]))
     for r in results:

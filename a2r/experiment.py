@@ -14,11 +14,14 @@ run keeps its things, under the project root:
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
+from filelock import FileLock, Timeout
 from pydantic import BaseModel, ConfigDict
 
 from a2r.audio import FeatureCache, FeatureConfig
@@ -95,6 +98,34 @@ class RunPaths:
     @property
     def metrics(self) -> Path:
         return self.root / "metrics" / f"{self.name}.json"
+
+    @property
+    def lock(self) -> Path:
+        return self.root / ".a2r" / "locks" / f"train-{self.name}.lock"
+
+
+class TrainingBusy(RuntimeError):
+    """Another process is training the same character x region."""
+
+
+@contextmanager
+def training_lock(paths: RunPaths) -> Iterator[None]:
+    """Hold one character x region while it trains; another process that tries meanwhile gets
+    TrainingBusy at once (training takes minutes: waiting would only train the same again).
+
+    Two trainings of one region at once would share its checkpoints and could leave a bundle
+    whose config comes from one and whose weights from the other.
+    """
+    paths.lock.parent.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(str(paths.lock))
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        raise TrainingBusy(f"another process is training {paths.character} {paths.region} (it holds {paths.lock}); try again once it is done") from None
+    try:
+        yield
+    finally:
+        lock.release()
 
 
 def feature_cache(root: str | Path) -> FeatureCache:

@@ -19,7 +19,7 @@ from prefect.task_runners import ThreadPoolTaskRunner
 from a2r.atomic import write_text_atomic
 from a2r.dataset import RegionData, closure_of, load_region
 from a2r.evaluation import evaluate, write_metrics
-from a2r.experiment import RunPaths, Settings, assemble, feature_cache, net_checkpoints, write_plots
+from a2r.experiment import RunPaths, Settings, assemble, feature_cache, net_checkpoints, training_lock, write_plots
 from a2r.ingest import ProjectPaths
 from a2r.nets.audionet import AudioNet
 from a2r.nets.cvae import CVAE
@@ -97,19 +97,20 @@ def log_task(paths: RunPaths, settings: Settings, histories: list[History], metr
 
 @flow(name="train", flow_run_name="train {character} {region}", task_runner=ThreadPoolTaskRunner(max_workers=2))
 def train_region(root: str, character: str, region: str) -> RegionResult:
-    """Train, evaluate and log one character x region."""
+    """Train, evaluate and log one character x region (one process at a time)."""
     settings = Settings.from_params(root)
     paths = RunPaths(Path(root).resolve(), character, region)
     rig = load_registry(ProjectPaths.at(root).registry)[character]  # read once, handed to the tasks
-    data = features(root, rig, region, settings)
-    started = time.perf_counter()
-    keynet = keynet_task.submit(data, settings, paths)  # independent of the other two: runs beside them
-    cvae = cvae_task.submit(data, settings, paths)
-    audionet = audionet_task.submit(data, cvae, settings, paths, rig.regions[region])
-    cvae_result, audionet_result, keynet_result = cvae.result(), audionet.result(), keynet.result()
-    train_seconds = time.perf_counter() - started
-    metrics, plots = evaluate_task(data, cvae_result, audionet_result, keynet_result, settings, paths, rig.regions[region], train_seconds)
-    run_id = log_task(paths, settings, [cvae_result[1], audionet_result[1], keynet_result[1]], metrics, plots, data.table_digest)
+    with training_lock(paths):
+        data = features(root, rig, region, settings)
+        started = time.perf_counter()
+        keynet = keynet_task.submit(data, settings, paths)  # independent of the other two: runs beside them
+        cvae = cvae_task.submit(data, settings, paths)
+        audionet = audionet_task.submit(data, cvae, settings, paths, rig.regions[region])
+        cvae_result, audionet_result, keynet_result = cvae.result(), audionet.result(), keynet.result()
+        train_seconds = time.perf_counter() - started
+        metrics, plots = evaluate_task(data, cvae_result, audionet_result, keynet_result, settings, paths, rig.regions[region], train_seconds)
+        run_id = log_task(paths, settings, [cvae_result[1], audionet_result[1], keynet_result[1]], metrics, plots, data.table_digest)
     get_run_logger().info("%s %s: value_rmse %.4f, key_f1 %.3f, MLflow run %s", character, region, metrics["value_rmse"], metrics["key_f1"], run_id)
     return RegionResult(character, region, metrics, run_id, plots, paths.bundle)
 
