@@ -153,7 +153,7 @@ def ingest(
     """
     from a2r.config import ConfigError, IngestConfig, load_params, section
     from a2r.env import use_embedded_defaults
-    from a2r.ingest import ProjectPaths, delivered_characters, plan_ingest, unregistered_folders
+    from a2r.ingest import IngestBusy, ProjectPaths, delivered_characters, plan_ingest, unregistered_folders
     from a2r.rig import RegistryError, load_registry
 
     paths = ProjectPaths.at(root, shots)
@@ -186,7 +186,10 @@ def ingest(
     use_embedded_defaults(paths.root)
     from flows.ingest import run_ingest
 
-    summaries = run_ingest(paths.root, character, shots, record, rehash)
+    try:
+        summaries = run_ingest(paths.root, character, shots, record, rehash)
+    except IngestBusy as exc:
+        _fail(str(exc))
     exit_code = EXIT_QUARANTINED if any(s.quarantined for s in summaries) else 0
     if as_json:
         typer.echo(json.dumps({"exit_code": exit_code, "characters": [summary_json(s, paths) for s in summaries]}, indent=1))

@@ -14,7 +14,7 @@ import psutil
 import pytest
 
 from a2r.ingest import ProjectPaths
-from tests.deliveries import dvc_project, edit_keeping_stats, settle, write_project, write_shot
+from tests.deliveries import dvc_project, edit_keeping_stats, lock_held_elsewhere, settle, write_project, write_shot
 
 pytestmark = pytest.mark.integration
 
@@ -138,6 +138,17 @@ def test_json_output_for_scripts(tmp_path):
 
     plan = json.loads(a2r(root, "--dry-run", "--json").stdout)
     assert plan == {"dry_run": True, "characters": [{"character": "toy", "new": [], "changed": [], "unchanged": ["sh010"], "unchanged_quarantined": ["sh020"], "removed": [], "layout_problems": {}}]}
+
+
+def test_an_ingest_that_waits_too_long_for_the_lock_says_so_in_one_line(tmp_path):
+    root = write_project(tmp_path / "show")
+    write_shot(root, "sh010", seed=1)
+    (root / "params.yaml").write_text("ingest:\n  lock_timeout_s: 1\n")
+    lock = ProjectPaths.at(root).lock("toy")
+    with lock_held_elsewhere(lock):  # another ingest of the character
+        busy = a2r(root, "--no-dvc")
+    assert busy.returncode == 2 and f"error: another ingest of 'toy' still holds {lock} after 1 s" in busy.stderr
+    assert not ProjectPaths.at(root).frames_table("toy").exists()
 
 
 def test_rehash_reads_files_whose_size_and_mtime_say_unchanged(tmp_path):

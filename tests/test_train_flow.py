@@ -13,6 +13,7 @@ from mlflow import MlflowClient
 
 from a2r.bundle import RegionModel
 from a2r.experiment import RunPaths
+from tests.deliveries import lock_held_elsewhere
 from tests.training_project import copy_project
 
 pytestmark = pytest.mark.integration
@@ -225,19 +226,13 @@ def test_tables_without_a_held_out_shot_are_refused_by_name(trainable_project, t
     assert "Traceback" not in run.stderr and "ERROR" not in run.stderr and len(run.stderr.splitlines()) == 1
 
 
-HOLD_LOCK = "import sys, time; from filelock import FileLock; lock = FileLock(sys.argv[1]); lock.acquire(); print('held', flush=True); time.sleep(600)"
-
-
 def test_one_process_at_a_time_trains_a_region(trainable_project, tmp_path):
     from a2r.experiment import TrainingBusy, training_lock
     from flows.train import train_region
 
     root = copy_project(trainable_project, tmp_path / "show")
     paths = RunPaths(root, "mira", "mouth")
-    paths.lock.parent.mkdir(parents=True, exist_ok=True)
-    holder = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(paths.lock)], stdout=subprocess.PIPE, text=True)  # another training
-    try:
-        assert holder.stdout.readline().strip() == "held"
+    with lock_held_elsewhere(paths.lock):  # another training of the region
         run = subprocess.run([sys.executable, "-m", "a2r", "train", "mira", "--region", "mouth", "--root", str(root)], capture_output=True, text=True, timeout=120)
         assert run.returncode == 2 and "another process is training mira mouth" in run.stderr
         assert "Traceback" not in run.stderr and len(run.stderr.splitlines()) == 1  # said before any flow starts
@@ -245,8 +240,5 @@ def test_one_process_at_a_time_trains_a_region(trainable_project, tmp_path):
         with pytest.raises(TrainingBusy, match="another process is training mira mouth"):
             train_region(str(root), "mira", "mouth")
         assert not paths.bundle.exists() and not paths.checkpoints.exists()
-    finally:
-        holder.kill()
-        holder.wait()
     with training_lock(paths):  # free again once the other process is gone, even killed
         pass
