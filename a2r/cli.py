@@ -380,7 +380,7 @@ def evaluate(
     """Evaluate the trained bundles in models/ on the held-out shots again; log the figures to their MLflow run."""
     from a2r.dataset import DataError
     from a2r.env import use_embedded_defaults
-    from a2r.experiment import Settings, reevaluate
+    from a2r.experiment import Settings, TrainingBusy, reevaluate
 
     root = root.resolve()
     use_embedded_defaults(root)
@@ -390,7 +390,7 @@ def evaluate(
     for name in regions:
         try:
             rows.append((name, reevaluate(root, rig, name, settings)))
-        except (DataError, FileNotFoundError) as exc:
+        except (DataError, FileNotFoundError, TrainingBusy) as exc:
             _fail(str(exc))
     console.print(metrics_table(f"{character}: held-out shots", rows))
 

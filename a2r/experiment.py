@@ -105,13 +105,13 @@ class RunPaths:
 
 
 class TrainingBusy(RuntimeError):
-    """Another process is training the same character x region."""
+    """Another process is training (or evaluating) the same character x region."""
 
 
 @contextmanager
 def training_lock(paths: RunPaths) -> Iterator[None]:
-    """Hold one character x region while it trains; another process that tries meanwhile gets
-    TrainingBusy at once (training takes minutes: waiting would only train the same again).
+    """Hold one character x region while it trains or is evaluated; another process that tries
+    meanwhile gets TrainingBusy at once (training takes minutes: waiting would only train the same again).
 
     Two trainings of one region at once would share its checkpoints and could leave a bundle
     whose config comes from one and whose weights from the other.
@@ -121,7 +121,7 @@ def training_lock(paths: RunPaths) -> Iterator[None]:
     try:
         lock.acquire(timeout=0)
     except Timeout:
-        raise TrainingBusy(f"another process is training {paths.character} {paths.region} (it holds {paths.lock}); try again once it is done") from None
+        raise TrainingBusy(f"another process is training or evaluating {paths.character} {paths.region} (it holds {paths.lock}); try again once it is done") from None
     try:
         yield
     finally:
@@ -199,19 +199,20 @@ def reevaluate(root: Path, rig: Character, region: str, settings: Settings) -> d
 
     The baselines are measured on the shots the bundle trained on, not on shots delivered since.
 
-    FileNotFoundError when the region has no bundle; the training time is kept from the last
-    metrics file.
+    FileNotFoundError when the region has no bundle, TrainingBusy while another process trains or
+    scores it; the training time is kept from the last metrics file.
     """
     paths = RunPaths(root, rig.character, region)
-    if not (paths.bundle / "bundle.json").is_file():
-        raise FileNotFoundError(f"{paths.bundle}: no trained model; run `a2r train {rig.character} --region {region}`")
-    model = RegionModel.load(paths.bundle)
-    data = load_region(ProjectPaths.at(root), rig, region, model.features, settings.train.val_share, feature_cache(root), model.mel_stats, model.split)
-    trained = json.loads(paths.metrics.read_text(encoding="utf-8")).get("train_seconds") if paths.metrics.is_file() else None
-    metrics, results = evaluate(model, data, rig.regions[region], settings.reduce_tolerance, trained)
-    write_metrics(paths.metrics, metrics)
-    write_plots(model, results, [], paths.plots)
-    run_file = paths.bundle / "run.json"
-    if run_file.is_file():
-        log_metrics(root, json.loads(run_file.read_text(encoding="utf-8"))["run_id"], metrics)
+    with training_lock(paths):  # the bundle is not rewritten while it is scored
+        if not (paths.bundle / "bundle.json").is_file():
+            raise FileNotFoundError(f"{paths.bundle}: no trained model; run `a2r train {rig.character} --region {region}`")
+        model = RegionModel.load(paths.bundle)
+        data = load_region(ProjectPaths.at(root), rig, region, model.features, settings.train.val_share, feature_cache(root), model.mel_stats, model.split)
+        trained = json.loads(paths.metrics.read_text(encoding="utf-8")).get("train_seconds") if paths.metrics.is_file() else None
+        metrics, results = evaluate(model, data, rig.regions[region], settings.reduce_tolerance, trained)
+        write_metrics(paths.metrics, metrics)
+        write_plots(model, results, [], paths.plots)
+        run_file = paths.bundle / "run.json"
+        if run_file.is_file():
+            log_metrics(root, json.loads(run_file.read_text(encoding="utf-8"))["run_id"], metrics)
     return metrics

@@ -181,6 +181,11 @@ def test_a2r_evaluate_names_what_is_missing(trained, tmp_path):
     assert result.exit_code == 2 and "no trained model" in result.output and "a2r train mira --region tongue" in result.output
     result = CliRunner().invoke(app, ["evaluate", "mira", "--region", "ears", "--root", str(root)])
     assert result.exit_code == 2 and "has no region 'ears'" in result.output
+    metrics_before = RunPaths(root, "mira", "mouth").metrics.read_bytes()
+    with lock_held_elsewhere(RunPaths(root, "mira", "mouth").lock):  # the region is being trained again
+        result = CliRunner().invoke(app, ["evaluate", "mira", "--region", "mouth", "--root", str(root)])
+    assert result.exit_code == 2 and "another process is training or evaluating mira mouth" in result.output
+    assert RunPaths(root, "mira", "mouth").metrics.read_bytes() == metrics_before
 
 
 def test_a2r_train_refuses_clearly_before_any_work(tmp_path):
@@ -234,10 +239,10 @@ def test_one_process_at_a_time_trains_a_region(trainable_project, tmp_path):
     paths = RunPaths(root, "mira", "mouth")
     with lock_held_elsewhere(paths.lock):  # another training of the region
         run = subprocess.run([sys.executable, "-m", "a2r", "train", "mira", "--region", "mouth", "--root", str(root)], capture_output=True, text=True, timeout=120)
-        assert run.returncode == 2 and "another process is training mira mouth" in run.stderr
+        assert run.returncode == 2 and "another process is training or evaluating mira mouth" in run.stderr
         assert "Traceback" not in run.stderr and len(run.stderr.splitlines()) == 1  # said before any flow starts
         # The flow checks too: two trainings started at the same moment both pass the command's look.
-        with pytest.raises(TrainingBusy, match="another process is training mira mouth"):
+        with pytest.raises(TrainingBusy, match="another process is training or evaluating mira mouth"):
             train_region(str(root), "mira", "mouth")
         assert not paths.bundle.exists() and not paths.checkpoints.exists()
     with training_lock(paths):  # free again once the other process is gone, even killed
