@@ -1,12 +1,15 @@
-"""Atomic file writes: a reader sees the old file or the new one, never half of either."""
+"""Safe file work across processes: atomic writes (a reader sees the old file or the new one, never
+half of either) and exclusive locks."""
 
 from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from filelock import FileLock, Timeout
 
 
 @contextmanager
@@ -28,3 +31,20 @@ def write_text_atomic(path: str | Path, text: str) -> None:
     """Write UTF-8 text to ``path`` atomically."""
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
+
+
+@contextmanager
+def exclusive(path: str | Path, timeout_s: float, busy: Callable[[], Exception]) -> Iterator[None]:
+    """Hold the file lock ``path`` for the block, across processes; raise ``busy()`` when another
+    process keeps it past ``timeout_s`` (0: do not wait). The OS drops the lock of a killed holder."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(str(path))
+    try:
+        lock.acquire(timeout=timeout_s)
+    except Timeout:
+        raise busy() from None
+    try:
+        yield
+    finally:
+        lock.release()

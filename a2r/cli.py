@@ -244,13 +244,13 @@ def ingest_table(summaries: list[IngestSummary]) -> Table:
 
 
 # The rows of the dry run's table: (its key in the JSON plan, label, the word naming its shots
-# below the table or None to leave them unnamed, the plan's shots).
+# below the table or None to leave them unnamed).
 PLAN_ROWS = (
-    ("new", "new", "new", lambda p: [d.shot_id for d in p.new]),
-    ("changed", "changed (extracted again)", "changed", lambda p: [d.shot_id for d in p.changed]),
-    ("unchanged", "unchanged, skipped", None, lambda p: [d.shot_id for d in p.unchanged]),
-    ("unchanged_quarantined", "unchanged, still quarantined", "still quarantined", lambda p: [d.shot_id for d in p.unchanged_quarantined]),
-    ("removed", "removed (no longer delivered)", "removed", lambda p: p.removed),
+    ("new", "new", "new"),
+    ("changed", "changed (extracted again)", "changed"),
+    ("unchanged", "unchanged, skipped", None),
+    ("unchanged_quarantined", "unchanged, still quarantined", "still quarantined"),
+    ("removed", "removed (no longer delivered)", "removed"),
 )
 
 
@@ -266,23 +266,26 @@ def summary_json(summary: IngestSummary, paths: ProjectPaths) -> dict:
 
 
 def plan_json(plan: IngestPlan) -> dict:
-    """One character's dry run for scripts: the shots of each row of its table, and the layout problems."""
-    shots = {key: named(plan) for key, _, _, named in PLAN_ROWS}
+    """One character's dry run: the shots of each row of its table by name, and the problems its
+    deliveries' layout already shows (the ingest will quarantine those)."""
+    deliveries = {"new": plan.new, "changed": plan.changed, "unchanged": plan.unchanged, "unchanged_quarantined": plan.unchanged_quarantined}
+    shots = {key: [d.shot_id for d in found] for key, found in deliveries.items()}
     problems = {d.shot_id: [str(p) for p in d.problems] for d in plan.extract if d.problems}
-    return {"character": plan.character, **shots, "layout_problems": problems}
+    return {"character": plan.character, **shots, "removed": plan.removed, "layout_problems": problems}
 
 
 def print_plans(plans: list[IngestPlan]) -> None:
     """What an ingest would do, a column per character, then the shots it would touch by name."""
-    rows = [(label, [f"{len(shots(p)):,}" for p in plans]) for _, label, _, shots in PLAN_ROWS]
-    console.print(figures_table("ingest --dry-run: nothing written", [p.character for p in plans], rows))
-    for plan in plans:
-        for _, _, word, shots in PLAN_ROWS:
-            if word and (named := shots(plan)):
-                console.print(f"{word} {plan.character}: {', '.join(named)}", markup=False, highlight=False)
-        for delivery in plan.extract:
-            for problem in delivery.problems:  # found from the layout alone: the ingest will quarantine these
-                console.print(f"will quarantine {plan.character}/{delivery.shot_id}: {problem}", markup=False, highlight=False)
+    documents = [plan_json(p) for p in plans]
+    rows = [(label, [f"{len(doc[key]):,}" for doc in documents]) for key, label, _ in PLAN_ROWS]
+    console.print(figures_table("ingest --dry-run: nothing written", [doc["character"] for doc in documents], rows))
+    for doc in documents:
+        for key, _, word in PLAN_ROWS:
+            if word and doc[key]:
+                console.print(f"{word} {doc['character']}: {', '.join(doc[key])}", markup=False, highlight=False)
+        for shot_id, problems in doc["layout_problems"].items():
+            for problem in problems:
+                console.print(f"will quarantine {doc['character']}/{shot_id}: {problem}", markup=False, highlight=False)
 
 
 # The rows of the train/evaluate table: (metric key, label, format).
@@ -350,8 +353,6 @@ def train(
     except ConfigError as exc:
         _fail(str(exc).splitlines()[0])
     paths = ProjectPaths.at(root)
-    if not paths.frames_table(character).is_file():
-        _fail(f"{paths.frames_table(character)}: no table for {character!r}; run `a2r ingest` first")
     try:  # what the tables and locks can tell, before a flow starts (and logs the error with its traceback)
         for name in regions:
             region_tables(paths, rig, name, settings.train.val_share)

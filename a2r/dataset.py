@@ -110,8 +110,9 @@ def region_tables(
     """
     name = character.character
     frames_path, shots_path = paths.frames_table(name), paths.shots_table(name)
-    if not frames_path.is_file() or not shots_path.is_file():
-        raise DataError(f"no tables for {name!r} in {paths.tables}: run `a2r ingest` first")
+    for table in (frames_path, shots_path):
+        if not table.is_file():
+            raise DataError(f"{table}: no table for {name!r}; run `a2r ingest` first")
     wanted = character.region_controllers(region)
     frames = pd.read_parquet(frames_path, filters=[("controller", "in", wanted)])
     shots = pd.read_parquet(shots_path).sort_values("shot").reset_index(drop=True)

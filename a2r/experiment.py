@@ -14,16 +14,15 @@ run keeps its things, under the project root:
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
-from filelock import FileLock, Timeout
 from pydantic import BaseModel, ConfigDict
 
+from a2r.atomic import exclusive
 from a2r.audio import FeatureCache, FeatureConfig
 from a2r.bundle import RegionModel
 from a2r.config import load_params, section
@@ -108,24 +107,15 @@ class TrainingBusy(RuntimeError):
     """Another process is training (or evaluating) the same character x region."""
 
 
-@contextmanager
-def training_lock(paths: RunPaths) -> Iterator[None]:
+def training_lock(paths: RunPaths) -> AbstractContextManager[None]:
     """Hold one character x region while it trains or is evaluated; another process that tries
     meanwhile gets TrainingBusy at once (training takes minutes: waiting would only train the same again).
 
     Two trainings of one region at once would share its checkpoints and could leave a bundle
     whose config comes from one and whose weights from the other.
     """
-    paths.lock.parent.mkdir(parents=True, exist_ok=True)
-    lock = FileLock(str(paths.lock))
-    try:
-        lock.acquire(timeout=0)
-    except Timeout:
-        raise TrainingBusy(f"another process is training or evaluating {paths.character} {paths.region} (it holds {paths.lock}); try again once it is done") from None
-    try:
-        yield
-    finally:
-        lock.release()
+    message = f"another process is training or evaluating {paths.character} {paths.region} (it holds {paths.lock}); try again once it is done"
+    return exclusive(paths.lock, 0, lambda: TrainingBusy(message))
 
 
 def feature_cache(root: str | Path) -> FeatureCache:

@@ -16,9 +16,9 @@ flow (extraction of shots in parallel, the rest after). Layout under the project
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -26,9 +26,8 @@ import numpy as np
 import pandas as pd
 import pyarrow
 import pyarrow.compute as pc
-from filelock import FileLock, Timeout
 
-from a2r.atomic import atomic_path, write_text_atomic
+from a2r.atomic import atomic_path, exclusive, write_text_atomic
 from a2r.config import IngestConfig
 from a2r.extract import ShotOutcome, extract_shot, face_controllers
 from a2r.problems import Problem
@@ -86,16 +85,10 @@ class ProjectPaths:
         return self.root / ".a2r" / "stat-cache" / f"{character}.json"
 
 
-@contextmanager
-def character_lock(paths: ProjectPaths, character: str, timeout_s: float) -> Iterator[None]:
+def character_lock(paths: ProjectPaths, character: str, timeout_s: float) -> AbstractContextManager[None]:
     """Serialise ingests of one character across processes (others wait, then see no change)."""
     path = paths.lock(character)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        with FileLock(str(path), timeout=timeout_s):
-            yield
-    except Timeout:
-        raise IngestBusy(f"another ingest of {character!r} still holds {path} after {timeout_s:g} s") from None
+    return exclusive(path, timeout_s, lambda: IngestBusy(f"another ingest of {character!r} still holds {path} after {timeout_s:g} s"))
 
 
 @dataclass(frozen=True)
