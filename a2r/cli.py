@@ -6,8 +6,10 @@ from __future__ import annotations
 import dataclasses
 import gc
 import json
+import logging
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -49,6 +51,29 @@ def main() -> None:
 def _fail(message: str) -> None:
     typer.echo(f"error: {message}", err=True)
     raise typer.Exit(EXIT_BAD_INPUT)
+
+
+@contextmanager
+def _one_line_for(*errors: type[Exception]) -> Iterator[None]:
+    """Report ``errors`` raised in the block in one line and exit 2.
+
+    A flow that fails logs its exception with the traceback; for these errors the console leaves
+    that record out (the run's logs in the Prefect UI keep it), so the line is all the user sees.
+    """
+
+    def not_these(record: logging.LogRecord) -> bool:
+        return not (record.exc_info and isinstance(record.exc_info[1], errors))
+
+    handlers = list(logging.getLogger().handlers)  # Prefect's console handler sits on the root logger
+    for handler in handlers:
+        handler.addFilter(not_these)
+    try:
+        yield
+    except errors as exc:
+        _fail(str(exc))
+    finally:
+        for handler in handlers:
+            handler.removeFilter(not_these)
 
 
 def _read(path: Path) -> Clip:
@@ -155,6 +180,7 @@ def ingest(
     from a2r.env import use_embedded_defaults
     from a2r.ingest import IngestBusy, ProjectPaths, delivered_characters, plan_ingest, unregistered_folders
     from a2r.rig import RegistryError, load_registry
+    from a2r.versioning import VersioningBusy
 
     paths = ProjectPaths.at(root, shots)
     try:
@@ -186,10 +212,8 @@ def ingest(
     use_embedded_defaults(paths.root)
     from flows.ingest import run_ingest
 
-    try:
+    with _one_line_for(IngestBusy, VersioningBusy):
         summaries = run_ingest(paths.root, character, shots, record, rehash)
-    except IngestBusy as exc:
-        _fail(str(exc))
     exit_code = EXIT_QUARANTINED if any(s.quarantined for s in summaries) else 0
     if as_json:
         typer.echo(json.dumps({"exit_code": exit_code, "characters": [summary_json(s, paths) for s in summaries]}, indent=1))
@@ -353,20 +377,16 @@ def train(
     except ConfigError as exc:
         _fail(str(exc).splitlines()[0])
     paths = ProjectPaths.at(root)
-    try:  # what the tables and locks can tell, before a flow starts (and logs the error with its traceback)
+    with _one_line_for(DataError, TrainingBusy):  # what the tables and locks can tell, before Prefect starts
         for name in regions:
             region_tables(paths, rig, name, settings.train.val_share)
             with training_lock(RunPaths(root, character, name)):
                 pass
-    except (DataError, TrainingBusy) as exc:
-        _fail(str(exc))
 
     from flows.train import run_training
 
-    try:
+    with _one_line_for(DataError, TrainingBusy):  # a lock taken meanwhile by a command started at the same moment
         results = run_training(root, character, regions)
-    except (DataError, TrainingBusy) as exc:
-        _fail(str(exc))
     console.print(metrics_table(f"{character}: held-out shots (values as a share of each controller's range)", [(r.region, r.metrics) for r in results]))
     for r in results:
         console.print(f"{r.region}: metrics/{character}-{r.region}.json, plots {', '.join(p.relative_to(root).as_posix() for p in r.plots)}, MLflow run {r.run_id}", markup=False, highlight=False)
@@ -388,11 +408,9 @@ def evaluate(
     rig, regions = _character(root, character, region)
     settings = Settings.from_params(root)
     rows = []
-    for name in regions:
-        try:
+    with _one_line_for(DataError, FileNotFoundError, TrainingBusy):
+        for name in regions:
             rows.append((name, reevaluate(root, rig, name, settings)))
-        except (DataError, FileNotFoundError, TrainingBusy) as exc:
-            _fail(str(exc))
     console.print(metrics_table(f"{character}: held-out shots", rows))
 
 

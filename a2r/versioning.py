@@ -7,9 +7,13 @@ import os
 from contextlib import chdir
 from pathlib import Path
 
-from filelock import FileLock
+from a2r.atomic import exclusive
 
 INGEST_STAGE = "ingest"
+
+
+class VersioningBusy(RuntimeError):
+    """Another process held DVC's lock for longer than the timeout; the tables are written, their versions not."""
 
 
 def record_ingest(root: Path, shots: Path, timeout_s: float = 600.0) -> list[str]:
@@ -25,10 +29,13 @@ def record_ingest(root: Path, shots: Path, timeout_s: float = 600.0) -> list[str
         return [f"{root} is not a DVC repository: nothing versioned"]
     done = []
     lock = root / ".a2r" / "locks" / "dvc.lock"
-    lock.parent.mkdir(parents=True, exist_ok=True)
+    message = (
+        f"the tables are written but their data versions are not: another process still holds {lock} after {timeout_s:g} s; "
+        "run `a2r ingest` again to record them (it extracts nothing new)"
+    )
     # One DVC writer at a time across characters; DVC resolves paths (its stage cache too)
     # against the working directory, so work from the repository root.
-    with FileLock(str(lock), timeout=timeout_s), chdir(root), repo:
+    with exclusive(lock, timeout_s, lambda: VersioningBusy(message)), chdir(root), repo:
         if shots.is_relative_to(root) and shots.is_dir():
             repo.add([shots.relative_to(root).as_posix()])
             done.append(f"dvc add {shots.relative_to(root).as_posix()}")

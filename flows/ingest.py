@@ -143,11 +143,6 @@ def _alone(work: Callable[[Delivery], ShotOutcome], delivery: Delivery, crashed:
             return crashed(delivery)
 
 
-@task(name="record-versions", cache_policy=NO_CACHE)
-def record(paths: ProjectPaths, timeout_s: float) -> list[str]:
-    return record_ingest(paths.root, paths.shots, timeout_s)
-
-
 def ingest_character(paths: ProjectPaths, character: Character, config: IngestConfig, rehash: bool = False) -> IngestSummary:
     """One character, under its lock: only new or changed shots are extracted."""
     name = character.character
@@ -226,8 +221,8 @@ def ingest(root: str = ".", character: str | None = None, shots: str | None = No
     registry = load_registry(paths.registry)
     names = [character] if character else delivered_characters(paths, registry)
     summaries = [ingest_character(paths, registry[n], config, rehash) for n in names]
-    if record_versions:
-        for line in record(paths, config.lock_timeout_s):
+    if record_versions:  # in the flow, not a task: a task that fails logs an error line of its own besides the flow's
+        for line in record_ingest(paths.root, paths.shots, config.lock_timeout_s):
             get_run_logger().info(line)
     for summary in summaries:
         if summary.changed:

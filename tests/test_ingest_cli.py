@@ -15,6 +15,7 @@ import pytest
 
 from a2r.ingest import ProjectPaths
 from tests.deliveries import dvc_project, edit_keeping_stats, lock_held_elsewhere, settle, write_project, write_shot
+from tests.test_ingest_flow import dvc_status
 
 pytestmark = pytest.mark.integration
 
@@ -148,7 +149,28 @@ def test_an_ingest_that_waits_too_long_for_the_lock_says_so_in_one_line(tmp_path
     with lock_held_elsewhere(lock):  # another ingest of the character
         busy = a2r(root, "--no-dvc")
     assert busy.returncode == 2 and f"error: another ingest of 'toy' still holds {lock} after 1 s" in busy.stderr
+    assert "Traceback" not in busy.stderr and "ERROR" not in busy.stderr, busy.stderr  # Prefect logs the failed run with it
     assert not ProjectPaths.at(root).frames_table("toy").exists()
+
+
+def test_an_ingest_that_waits_too_long_for_dvc_says_so_and_a_rerun_records_the_versions(tmp_path):
+    root = dvc_project(tmp_path / "show")
+    write_shot(root, "sh010", seed=1)
+    params = root / "params.yaml"
+    params.write_text(params.read_text().replace("lock_timeout_s: 600.0", "lock_timeout_s: 1.0", 1))
+    lock = root / ".a2r" / "locks" / "dvc.lock"
+    with lock_held_elsewhere(lock):  # another ingest recording its versions
+        busy = a2r(root)
+    assert busy.returncode == 2, busy.stderr
+    assert f"error: the tables are written but their data versions are not: another process still holds {lock} after 1 s" in busy.stderr
+    assert "Traceback" not in busy.stderr and "ERROR" not in busy.stderr, busy.stderr
+    assert ProjectPaths.at(root).frames_table("toy").exists()
+    assert not (root / "data" / "shots.dvc").exists()
+
+    again = a2r(root)  # with the lock free: nothing to extract, the versions recorded
+    assert again.returncode == 0, again.stderr
+    assert summary_figures(again.stdout)["extracted (new or changed)"] == ["0"]
+    assert dvc_status(root) == {}
 
 
 def test_rehash_reads_files_whose_size_and_mtime_say_unchanged(tmp_path):
