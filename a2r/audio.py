@@ -20,7 +20,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from a2r.atomic import atomic_path
-from a2r.audio_io import load_audio
+from a2r.audio_io import AudioError, load_audio
 
 SILENCE_DB = -100.0  # log-mel value of digital silence (the floor of ``power_to_db`` below)
 
@@ -116,7 +116,7 @@ class FeatureCache:
             return np.load(path, allow_pickle=False)
         audio = load_audio(audio_path, config.rate(fps))
         if audio.info.sha256 != audio_sha256:
-            raise ValueError(f"{audio_path}: audio changed since ingest (sha256 {audio.info.sha256[:12]}, table says {audio_sha256[:12]}); run `a2r ingest`")
+            raise AudioError(audio_path, f"changed since ingest (sha256 {audio.info.sha256[:12]}, the tables say {audio_sha256[:12]})", "audio.changed")
         mel = log_mel(audio.samples, audio.sample_rate, config.hop(fps), config)
         with atomic_path(path) as tmp:
             with open(tmp, "wb") as handle:

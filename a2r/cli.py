@@ -57,12 +57,16 @@ def _fail(message: str) -> None:
 def _one_line_for(*errors: type[Exception]) -> Iterator[None]:
     """Report ``errors`` raised in the block in one line and exit 2.
 
-    A flow that fails logs its exception with the traceback; for these errors the console leaves
-    that record out (the run's logs in the Prefect UI keep it), so the line is all the user sees.
+    A flow that fails logs its exception with the traceback, and a failed task its final state
+    ("Finished in state Failed('... DataError: ...')"); for these errors the console leaves those
+    records out (the run's logs in the Prefect UI keep them), so the line is all the user sees.
     """
+    names = tuple(f"{error.__name__}: " for error in errors)
 
     def not_these(record: logging.LogRecord) -> bool:
-        return not (record.exc_info and isinstance(record.exc_info[1], errors))
+        if record.exc_info:
+            return not isinstance(record.exc_info[1], errors)
+        return not (record.name.startswith("prefect") and any(name in record.getMessage() for name in names))
 
     handlers = list(logging.getLogger().handlers)  # Prefect's console handler sits on the root logger
     for handler in handlers:

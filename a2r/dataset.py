@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from a2r.audio import FeatureCache, FeatureConfig, MelStats, shot_windows
+from a2r.audio_io import AudioError
 from a2r.ingest import ProjectPaths
+from a2r.phones import PhonesError, read_phones
 from a2r.progress import track
 from a2r.rig import Character, Region
 from a2r.split import Split
@@ -87,13 +88,6 @@ def _pivot(rows: pd.DataFrame, column: str, n_controllers: int, n_frames: int) -
     return rows[column].to_numpy().reshape(n_controllers, n_frames).T
 
 
-def read_phones(path: Path, offset_s: float = 0.0) -> list[tuple[float, float, str]]:
-    """A shot's ``phones.json`` as (start, end, phone) in seconds of audio, less ``offset_s`` (the
-    audio's offset: then in seconds from the shot's first frame)."""
-    document = json.loads(path.read_text(encoding="utf-8"))
-    return [(float(p["start"]) - offset_s, float(p["end"]) - offset_s, str(p["phone"])) for p in document["phones"]]
-
-
 def _role(split: Split, shot: str, holdout: bool) -> str | None:
     # A shot the split names keeps its side even if marked held out since: a model is never scored on a shot it trained on.
     return split.role(shot) or ("test" if holdout else None)
@@ -160,11 +154,17 @@ def load_region(
             continue
         rows = by_shot[shot.shot]
         n = int(shot.n_frames)
-        spectrogram = cache.spectrogram(paths.shots / name / shot.audio_path, shot.audio_sha256, character.fps, features)
+        audio = paths.shots / name / shot.audio_path
+        try:
+            spectrogram = cache.spectrogram(audio, shot.audio_sha256, character.fps, features)
+            phones = read_phones(paths.shots / name / shot.phones_path, float(shot.audio_offset_s)) if isinstance(shot.phones_path, str) else []
+        except AudioError as exc:  # gone or changed since the ingest that listed it
+            raise DataError(f"{audio}: {exc.message}; run `a2r ingest`") from None
+        except PhonesError as exc:
+            raise DataError(f"{exc}; run `a2r ingest`") from None
         hop, rate = features.hop(character.fps), features.rate(character.fps)
         windows = shot_windows(spectrogram, hop, rate, character.fps, n, float(shot.audio_offset_s), features)
         values = (_pivot(rows, "value", len(controllers), n) - ranges[:, 0]) / span
-        phones = read_phones(paths.shots / name / shot.phones_path, float(shot.audio_offset_s)) if isinstance(shot.phones_path, str) else []
         item = ShotData(
             name=shot.shot,
             start_frame=int(shot.start_frame),

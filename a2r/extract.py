@@ -17,6 +17,7 @@ from a2r.audio_io import AudioError, load_audio, peak_dbfs
 from a2r.config import IngestConfig
 from a2r.curves import Clip, sample_many
 from a2r.formats import ParseError, read_curves
+from a2r.phones import check_phones
 from a2r.problems import Problem
 from a2r.rig import Character
 from a2r.shots import Delivery, ShotSpec, ShotSpecError, load_shot_spec
@@ -147,6 +148,8 @@ def extract_shot(delivery: Delivery, character: Character, config: IngestConfig)
     clip = _clip(delivery, problems)
     if clip is not None:
         _check_rig(clip, spec, character, delivery.curves.name, problems)
+    if delivery.phones is not None:  # evaluation's: a file it could not read would fail a training
+        problems.extend(check_phones(delivery.phones)[1])
 
     notes: list[str] = []
     audio = None

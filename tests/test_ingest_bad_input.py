@@ -102,6 +102,15 @@ def unknown_emotion(folder: Path) -> None:
     (folder / "shot.yaml").write_text(yaml.safe_dump({"emotion": "smug"}))
 
 
+def phones_syntax_error(folder: Path) -> None:
+    (folder / "phones.json").write_text('{"format": "a2r.phones/1",\n "phones": [\n  {"start": 0.0, "end": 0.1, "phone": "M"},\n  {"start": 0.1 "end": 0.2, "phone": "AA1"}\n ]}\n')
+
+
+def phones_unknown_phone(folder: Path) -> None:
+    phones = [{"start": 0.0, "end": 0.1, "phone": "M"}, {"start": 0.1, "end": 0.2, "phone": "QX"}]
+    (folder / "phones.json").write_text(json.dumps({"format": "a2r.phones/1", "phones": phones}))
+
+
 CASES = {
     # name: (make it bad, check named in the report, words in the message, line in the file)
     "truncated_wav": (truncated_wav, "audio.truncated", "truncated WAV", None),
@@ -118,6 +127,8 @@ CASES = {
     "missing_shot_yaml": (missing_shot_yaml, "layout", "shot.yaml", None),
     "invalid_shot_yaml": (invalid_shot_yaml, "shot.yaml", "fsp", 2),
     "unknown_emotion": (unknown_emotion, "emotion", "smug", None),
+    "phones_json_syntax_error": (phones_syntax_error, "phones", "not valid JSON", 4),
+    "phones_json_unknown_phone": (phones_unknown_phone, "phones", "phones[1]: 'QX' is not an ARPAbet phone", None),
 }
 
 

@@ -231,6 +231,25 @@ def test_tables_without_a_held_out_shot_are_refused_by_name(trainable_project, t
     assert "Traceback" not in run.stderr and "ERROR" not in run.stderr and len(run.stderr.splitlines()) == 1
 
 
+def test_audio_or_phones_that_changed_since_ingest_are_named_in_one_line(trainable_project, tmp_path):
+    import shutil
+
+    root = copy_project(trainable_project, tmp_path / "show")
+    first, second = sorted((root / "data" / "shots" / "mira").iterdir())[:2]
+    ingested = (first / "audio.wav").read_bytes()
+    shutil.copy(second / "audio.wav", first / "audio.wav")  # re-recorded, not ingested again
+    command = [sys.executable, "-m", "a2r", "train", "mira", "--region", "mouth", "--root", str(root)]
+    run = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2 and f"error: {first / 'audio.wav'}: changed since ingest" in run.stderr and "run `a2r ingest`" in run.stderr
+    assert "Traceback" not in run.stderr and "ERROR" not in run.stderr, run.stderr  # the features task failed inside the flow
+
+    (first / "audio.wav").write_bytes(ingested)
+    (second / "phones.json").write_text("{")  # edited by hand after the ingest
+    run = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2 and f"error: {second / 'phones.json'}: phones.json:1: not valid JSON" in run.stderr, run.stderr
+    assert "Traceback" not in run.stderr and "ERROR" not in run.stderr, run.stderr
+
+
 def test_one_process_at_a_time_trains_a_region(trainable_project, tmp_path):
     from a2r.experiment import TrainingBusy, training_lock
     from flows.train import train_region

@@ -25,9 +25,9 @@ from a2r.demo.sentences import sentences
 from a2r.demo.speech import Utterance, prosody_for, synthesize
 from a2r.demo.style import EMOTIONS
 from a2r.formats import write_curves
+from a2r.phones import PHONES_FORMAT
 from a2r.rig import Character
 
-PHONES_FORMAT = "a2r.phones/1"
 WORDS_PER_SECOND = 3.0  # measured on generated lines across the six emotions' prosody
 
 
