@@ -29,8 +29,8 @@ import numpy as np
 from a2r.atomic import write_text_atomic
 from a2r.bundle import Prediction, RegionModel
 from a2r.dataset import RegionData, ShotData, closure_of
-from a2r.demo.phonetics import BILABIALS, parse_phone
 from a2r.keyreduce import ReduceConfig, reduce_values
+from a2r.phones import BILABIALS, parse_phone
 from a2r.rig import Region
 
 RIDGE_LAMBDAS = (0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0)

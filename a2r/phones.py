@@ -1,9 +1,12 @@
-"""A shot's optional ``phones.json``: its timed ARPAbet phones, read and checked.
+"""ARPAbet, and a shot's optional ``phones.json``: its timed ARPAbet phones, read and checked.
 
 Only evaluation uses them (the lip closures of ``bilabial_closure``), so ingest checks them: a
 file that evaluation could not read would otherwise surface after a whole training. The format,
 ``a2r.phones/1``: ``{"format": "a2r.phones/1", "phones": [{"start": s, "end": s, "phone": "AA1"}, ...]}``,
 times in seconds of the audio, in order.
+
+``parse_phone`` reads an ARPAbet label into its base phone and stress digit (extended,
+TIMIT-style labels map onto the 39 base phones through ``ALIASES``; pauses are ``SIL``).
 """
 
 from __future__ import annotations
@@ -12,10 +15,43 @@ import json
 import math
 from pathlib import Path
 
-from a2r.demo.phonetics import parse_phone
 from a2r.problems import Problem
 
 PHONES_FORMAT = "a2r.phones/1"
+
+VOWELS = frozenset({"AA", "AE", "AH", "AO", "AW", "AY", "EH", "ER", "EY", "IH", "IY", "OW", "OY", "UH", "UW"})
+CONSONANTS = frozenset(
+    {"P", "B", "M", "F", "V", "TH", "DH", "T", "D", "N", "L", "S", "Z", "SH", "ZH", "CH", "JH", "K", "G", "NG", "HH", "W", "R", "Y"}
+)
+ARPABET = VOWELS | CONSONANTS  # the 39 base phones
+BILABIALS = frozenset({"P", "B", "M"})
+SILENCE_LABELS = frozenset({"SIL", "SP", "SPN", "PAU", "_", ""})
+ALIASES = {
+    # extended ARPAbet (TIMIT-style) onto the 39 base phones
+    "AX": "AH", "AXR": "ER", "IX": "IH", "UX": "UW", "AXH": "AH",
+    "DX": "D", "NX": "N", "EL": "L", "EM": "M", "EN": "N", "ENG": "NG", "WH": "W", "H": "HH",
+    "Q": "SIL",
+}
+
+
+def parse_phone(label: str) -> tuple[str, int | None]:
+    """ARPAbet label -> (base phone, stress digit or None); pauses give ``("SIL", None)``.
+
+    Extended ARPAbet (AX, DX, EL, EM...) maps onto the base phones; a vowel without a stress digit
+    counts as secondary stress (2). ValueError for a label that is no ARPAbet phone.
+    """
+    text = label.strip().upper()
+    stress: int | None = None
+    if text[-1:] in ("0", "1", "2"):
+        stress, text = int(text[-1]), text[:-1]
+    text = ALIASES.get(text, text)
+    if text in SILENCE_LABELS:
+        return "SIL", None
+    if text not in ARPABET:
+        raise ValueError(f"{label!r} is not an ARPAbet phone")
+    if text in VOWELS:
+        return text, 2 if stress is None else stress
+    return text, None
 
 
 class PhonesError(ValueError):

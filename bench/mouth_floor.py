@@ -44,7 +44,6 @@ from a2r.config import IngestConfig
 from a2r.curves import Clip
 from a2r.dataset import RegionData, ShotData, closure_of, load_region
 from a2r.demo.animator import animate
-from a2r.demo.phonetics import parse_phone
 from a2r.demo.show import generate_show
 from a2r.evaluation import rmse
 from a2r.experiment import Settings
@@ -53,7 +52,7 @@ from a2r.formats import read_curves
 from a2r.ingest import IngestSummary, ProjectPaths, extract_and_store, plan_ingest, rebuild_tables, unkeyed_controllers
 from a2r.nets.audionet import AudioNet
 from a2r.nets.cvae import CVAE
-from a2r.phones import read_phones
+from a2r.phones import parse_phone, read_phones
 from a2r.rig import Character, load_registry
 from a2r.shots import ShotSpec, load_shot_spec
 from a2r.split import Split

@@ -194,6 +194,13 @@ def test_phones_as_tuples_and_bad_input() -> None:
     assert parse_phone("EM") == ("M", None) and parse_phone("AX0") == ("AH", 0)
 
 
+def test_the_animator_has_a_mouth_shape_for_every_arpabet_phone() -> None:
+    from a2r.demo.phonetics import VISEMES
+    from a2r.phones import ARPABET
+
+    assert set(VISEMES) == ARPABET and len(ARPABET) == 39
+
+
 def test_a_silent_or_tiny_shot_still_keys_the_range(character: Character) -> None:
     for phones, n in (([], 48), ([], 2), ([TimedPhone(0.0, 0.1, "M"), TimedPhone(0.1, 0.3, "AA1")], 8)):
         clip = animate(phones, {"sad": 1.0}, character, character.fps, 0, n, np.random.default_rng(0))

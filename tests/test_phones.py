@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from a2r.phones import PHONES_FORMAT, PhonesError, check_phones, read_phones
+from a2r.phones import PHONES_FORMAT, PhonesError, check_phones, parse_phone, read_phones
 
 GOOD = [{"start": 0.0, "end": 0.08, "phone": "SIL"}, {"start": 0.08, "end": 0.15, "phone": "M"}, {"start": 0.15, "end": 0.3, "phone": "aa1"}]
 
@@ -55,6 +55,20 @@ def test_non_finite_times_and_every_problem_of_a_file_are_reported(tmp_path):
     path = write(tmp_path, '{"phones": [{"start": NaN, "end": 0.1, "phone": "M"}, {"start": 0.1, "end": 0.2, "phone": "ZZ"}]}')
     problems = check_phones(path)[1]
     assert [p.message.split(":")[0] for p in problems] == ["phones[0]", "phones[1]"]
+
+
+@pytest.mark.parametrize(
+    ("label", "parsed"),
+    [("aa1", ("AA", 1)), ("IY", ("IY", 2)), ("M", ("M", None)), ("EM", ("M", None)), ("AX0", ("AH", 0)), ("spn", ("SIL", None)), ("", ("SIL", None))],
+)
+def test_arpabet_labels_read_as_base_phone_and_stress(label, parsed):
+    assert parse_phone(label) == parsed
+
+
+@pytest.mark.parametrize("label", ["XQ", "bcl", "AA3", "h#"])
+def test_a_label_that_is_no_arpabet_phone_is_refused(label):
+    with pytest.raises(ValueError, match="is not an ARPAbet phone"):
+        parse_phone(label)
 
 
 def test_a_file_that_is_not_text_is_refused(tmp_path):

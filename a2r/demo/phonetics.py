@@ -1,16 +1,17 @@
 """The demo animator's phones: timed ARPAbet phones, phone classes and each phone's mouth shape.
 
-``parse_phone`` reads an ARPAbet label into its base phone and stress digit (extended,
-TIMIT-style labels map onto the 39 base phones through ``ALIASES``; pauses are ``SIL``).
-``VISEMES`` is every phone's mouth shape in channel units (see ``a2r.demo.rigs``), ``OFFGLIDES``
-the shape a diphthong glides to, and ``DOMINANCE`` how much a consonant shows its own jaw and lip
-shape rather than its neighbouring vowels'.
+ARPAbet itself (``parse_phone``, ``VOWELS``, ``BILABIALS``...) comes from ``a2r.phones`` and is
+re-exported here for the animator. ``VISEMES`` is every phone's mouth shape in channel units (see
+``a2r.demo.rigs``), ``OFFGLIDES`` the shape a diphthong glides to, and ``DOMINANCE`` how much a
+consonant shows its own jaw and lip shape rather than its neighbouring vowels'.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+
+from a2r.phones import ALIASES, BILABIALS, SILENCE_LABELS, VOWELS, parse_phone
 
 __all__ = [
     "ALIASES",
@@ -37,18 +38,8 @@ class TimedPhone:
     phone: str
 
 
-VOWELS = frozenset({"AA", "AE", "AH", "AO", "AW", "AY", "EH", "ER", "EY", "IH", "IY", "OW", "OY", "UH", "UW"})
-BILABIALS = frozenset({"P", "B", "M"})
 TONGUE_PHONES = frozenset({"T", "D", "N", "L", "TH", "DH"})
 TIP_UP = TONGUE_PHONES | {"CH", "JH"}  # the affricates start with the tip on the ridge too
-SILENCE_LABELS = frozenset({"SIL", "SP", "SPN", "PAU", "_", ""})
-ALIASES = {
-    # extended ARPAbet (TIMIT-style) onto the 39 base phones
-    "AX": "AH", "AXR": "ER", "IX": "IH", "UX": "UW", "AXH": "AH",
-    "DX": "D", "NX": "N", "EL": "L", "EM": "M", "EN": "N", "ENG": "NG", "WH": "W", "H": "HH",
-    "Q": "SIL",
-}
-
 # Mouth shape of each phone in channel units (absent channels are 0): jaw, lips and tongue.
 VISEMES: dict[str, dict[str, float]] = {
     "AA": {"jaw_open": 0.72},
@@ -109,26 +100,6 @@ DOMINANCE: dict[str, tuple[float, float]] = {
     "K": (0.45, 0.1), "G": (0.45, 0.1), "NG": (0.4, 0.1),
     "HH": (0.15, 0.0), "W": (0.7, 1.0), "R": (0.6, 0.75), "Y": (0.5, 0.5),
 }
-
-
-def parse_phone(label: str) -> tuple[str, int | None]:
-    """ARPAbet label -> (base phone, stress digit or None); pauses give ``("SIL", None)``.
-
-    Extended ARPAbet (AX, DX, EL, EM...) maps onto the base phones; a vowel without a stress digit
-    counts as secondary stress (2). ValueError for a label that is no ARPAbet phone.
-    """
-    text = label.strip().upper()
-    stress: int | None = None
-    if text[-1:] in ("0", "1", "2"):
-        stress, text = int(text[-1]), text[:-1]
-    text = ALIASES.get(text, text)
-    if text in SILENCE_LABELS:
-        return "SIL", None
-    if text not in VISEMES:
-        raise ValueError(f"{label!r} is not an ARPAbet phone")
-    if text in VOWELS:
-        return text, 2 if stress is None else stress
-    return text, None
 
 
 def coerce_phones(phones: Iterable[TimedPhone | tuple[float, float, str]]) -> list[TimedPhone]:
