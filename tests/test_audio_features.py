@@ -7,7 +7,7 @@ import pytest
 import soundfile as sf
 
 from a2r.audio import SILENCE_DB, FeatureCache, FeatureConfig, MelStats, log_mel, shot_windows
-from a2r.audio_io import load_audio
+from a2r.audio_io import AudioError, load_audio
 
 
 @pytest.mark.parametrize("fps", [24.0, 25.0, 30.0, 48.0])
@@ -67,8 +67,9 @@ def test_cache_computes_once_and_refuses_changed_audio(tmp_path):
     other = cache.spectrogram(wav, sha, 30.0, config)  # another fps is another spectrogram
     assert other.shape[1] != first.shape[1] and len(list((tmp_path / "cache").glob("*.npy"))) == 2
     click_track(wav, 16000, 1.0, 0.6)
-    with pytest.raises(ValueError, match="audio changed since ingest"):
+    with pytest.raises(AudioError, match="a.wav: changed since ingest") as refused:
         FeatureCache(tmp_path / "fresh").spectrogram(wav, sha, 24.0, config)
+    assert refused.value.check == "audio.changed"
 
 
 def test_settings_are_checked():
