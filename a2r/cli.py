@@ -188,7 +188,7 @@ def ingest(
 
     paths = ProjectPaths.at(root, shots)
     try:
-        section(load_params(paths.root / "params.yaml"), "ingest", IngestConfig)
+        config = section(load_params(paths.root / "params.yaml"), "ingest", IngestConfig)
         registry = load_registry(paths.registry)
     except (RegistryError, ConfigError) as exc:
         _fail(str(exc).splitlines()[0] if isinstance(exc, ConfigError) else str(exc))
@@ -206,7 +206,7 @@ def ingest(
         _fail(f"nothing to ingest: no folder of {_shown(paths, paths.shots)} is named after a character of the registry")
 
     if dry_run:
-        plans = [plan_ingest(paths, n, rehash) for n in names]
+        plans = [plan_ingest(paths, registry[n], config, rehash) for n in names]
         if as_json:
             typer.echo(json.dumps({"dry_run": True, "characters": [plan_json(p) for p in plans]}, indent=1))
         else:

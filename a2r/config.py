@@ -7,7 +7,7 @@ Each component declares its section as a pydantic model with defaults, so a miss
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TypeVar
+from typing import ClassVar, TypeVar
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -25,6 +25,9 @@ class IngestConfig(BaseModel):
     """Settings of shot ingest."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+    # The settings that decide what is accepted (dvc.yaml's ingest params); the others only say how
+    # the work is done.
+    CHECKS: ClassVar[tuple[str, ...]] = ("silence_dbfs", "audio_slack_frames")
 
     silence_dbfs: float = -50.0  # a shot whose audio peaks below this is rejected as silent
     audio_slack_frames: float = 1.0  # audio may stop this many frames before the animation ends

@@ -29,7 +29,7 @@ import pyarrow.compute as pc
 
 from a2r.atomic import atomic_path, exclusive, write_text_atomic
 from a2r.config import IngestConfig
-from a2r.extract import ShotOutcome, extract_shot, face_controllers
+from a2r.extract import ShotOutcome, checks_digest, extract_shot, face_controllers
 from a2r.problems import Problem
 from a2r.rig import Character
 from a2r.shots import Delivery, discover, report_name
@@ -110,28 +110,33 @@ class IngestPlan:
 
     @property
     def changed(self) -> list[Delivery]:
-        """Shots to extract again: their files changed, or their stored rows are missing."""
+        """Shots to extract again: their files, the rig or a check changed, or their stored rows are missing."""
         return [d for d in self.extract if d.shot_id in self.known]
 
 
-def _stored_hash(path: Path) -> tuple[str | None, str | None]:
-    """(shot id, content hash) recorded in a part's record or a quarantine report."""
+def _stored_hash(path: Path, checks: str) -> tuple[str | None, str | None]:
+    """(shot id, content hash) recorded in a part's record or a quarantine report; no hash when the
+    shot was checked against another rig or other settings (``checks``, see ``checks_digest``)."""
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError):
         return None, None  # unreadable state is simply redone
-    return record.get("shot"), record.get("content_sha256")
+    return record.get("shot"), record.get("content_sha256") if record.get("checks_sha256") == checks else None
 
 
-def plan_ingest(paths: ProjectPaths, character: str, rehash: bool = False) -> IngestPlan:
+def plan_ingest(paths: ProjectPaths, rig: Character, config: IngestConfig, rehash: bool = False) -> IngestPlan:
     """Compare the deliveries' content hashes with what the last ingest stored.
 
     Only shots the last ingest saw are hashed here, and only those whose files changed since they
     were last hashed (by size, mtime and inode; ``rehash`` reads them all): a new shot is
     extracted whatever its hash, and is hashed where it is extracted (on the worker processes).
+    Every shot is extracted again once the character's registry entry or a setting that decides
+    acceptance changed: a controller added to the rig lets its shots in, a corrected fps keeps
+    them out.
     """
-    accepted = dict(_stored_hash(p) for p in (paths.tables / character / "shots").glob("*.json"))
-    quarantined = dict(_stored_hash(p) for p in (paths.quarantine / character).glob("*.json"))
+    character, checks = rig.character, checks_digest(rig, config)
+    accepted = dict(_stored_hash(p, checks) for p in (paths.tables / character / "shots").glob("*.json"))
+    quarantined = dict(_stored_hash(p, checks) for p in (paths.quarantine / character).glob("*.json"))
     seen = accepted.keys() | quarantined.keys()
     found = discover(paths.shots / character, character, hashed=False)
     stats = {d.shot_id: FileStats.of(d) for d in found}  # before anything reads the files
@@ -174,46 +179,48 @@ def remember_hashes(paths: ProjectPaths, plan: IngestPlan, extracted: list[Deliv
     StatCache(paths.stat_cache(plan.character)).save({d.shot_id: (plan.stats[d.shot_id], d.content_sha256) for d in known if plan.stats.get(d.shot_id)})
 
 
-def quarantine_document(character: str, outcome: ShotOutcome) -> dict:
+def quarantine_document(character: str, outcome: ShotOutcome, checks: str) -> dict:
     """The quarantine report of a rejected shot: the delivery and every problem found."""
     d = outcome.delivery
     return {
         "character": character,
         "shot": d.shot_id,
         "content_sha256": d.content_sha256,
+        "checks_sha256": checks,
         "files": [p.relative_to(d.folder).as_posix() for p in d.files],
         "problems": [p.to_json() for p in outcome.problems],
         "notes": list(outcome.notes),
     }
 
 
-def store_outcome(paths: ProjectPaths, character: str, outcome: ShotOutcome) -> None:
-    """Keep an accepted shot's rows, or its quarantine report; remove the other, now stale."""
+def store_outcome(paths: ProjectPaths, character: str, outcome: ShotOutcome, checks: str) -> None:
+    """Keep an accepted shot's rows, or its quarantine report, with the ``checks`` it was made under;
+    remove the other, now stale."""
     shot_id = outcome.delivery.shot_id
     part, report = paths.part(character, shot_id), paths.quarantine_report(character, shot_id)
     if outcome.accepted:
         write_part(outcome.rows, part)
-        write_text_atomic(part.with_suffix(".json"), json.dumps(outcome.shot, indent=1, sort_keys=True) + "\n")
+        write_text_atomic(part.with_suffix(".json"), json.dumps(outcome.shot | {"checks_sha256": checks}, indent=1, sort_keys=True) + "\n")
         report.unlink(missing_ok=True)
     else:
-        write_text_atomic(report, json.dumps(quarantine_document(character, outcome), indent=1) + "\n")
+        write_text_atomic(report, json.dumps(quarantine_document(character, outcome, checks), indent=1) + "\n")
         part.unlink(missing_ok=True)
         part.with_suffix(".json").unlink(missing_ok=True)
 
 
-def store_crash(paths: ProjectPaths, character: str, delivery: Delivery) -> ShotOutcome:
+def store_crash(paths: ProjectPaths, character: Character, config: IngestConfig, delivery: Delivery) -> ShotOutcome:
     """Quarantine a shot whose extraction killed the process doing it (the flow found it out)."""
     message = ("extracting this shot killed the process doing it, even run alone (a crash in a decoder, or the "
                "machine out of memory); the other shots were ingested")
     outcome = ShotOutcome(delivery.hashed(), problems=(Problem("crash", message),))
-    store_outcome(paths, character, outcome)
+    store_outcome(paths, character.character, outcome, checks_digest(character, config))
     return outcome
 
 
 def extract_and_store(paths: ProjectPaths, delivery: Delivery, character: Character, config: IngestConfig) -> ShotOutcome:
     """Extract one shot and keep its outcome; each shot writes files of its own, so any process may."""
     outcome = extract_shot(delivery, character, config)
-    store_outcome(paths, character.character, outcome)
+    store_outcome(paths, character.character, outcome, checks_digest(character, config))
     return outcome
 
 
@@ -329,6 +336,9 @@ def _shots_table(records: list[dict], character: Character) -> pd.DataFrame:
         shots[column] = shots[column].astype(np.int64)
     for column in ("shot", "audio_path", "audio_sha256", "curves_path", "content_sha256"):
         shots[column] = shots[column].astype("str")
+    if not records:  # every shot quarantined: no value to infer the other columns' types from
+        floats = ["fps", "audio_seconds", "audio_offset_s", *emotion_columns(character.emotions)]
+        shots = shots.astype(dict.fromkeys(floats, float) | {"holdout": bool, "phones_path": "str"})
     problems = validation_problems(shots, Shots)
     if problems:  # extraction made every record from checked inputs: this is a bug, not bad data
         raise RuntimeError(f"per-shot table of {character.character!r} fails validation: {'; '.join(map(str, problems[:5]))}")

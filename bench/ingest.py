@@ -47,7 +47,7 @@ from a2r.audio_io import load_audio
 from a2r.config import IngestConfig
 from a2r.curves import Clip, Curve, Key, Tangent
 from a2r.env import use_embedded_defaults
-from a2r.extract import controller_frames, extract_shot, face_controllers, frame_range
+from a2r.extract import checks_digest, controller_frames, extract_shot, face_controllers, frame_range
 from a2r.formats import read_curves, write_curves
 from a2r.ingest import IngestSummary, ProjectPaths, extract_and_store, plan_ingest, rebuild_tables, remember_hashes, store_outcome
 from a2r.rig import load_character
@@ -84,7 +84,7 @@ def phases(root: Path) -> dict:
     paths = ProjectPaths.at(root)
     character = load_character(paths.registry / "mira.yaml")
     config = IngestConfig()
-    deliveries = plan_ingest(paths, "mira").extract
+    deliveries = plan_ingest(paths, character, config).extract
     # Imports and first-call set-up happen once per process, not per shot: warm up on one shot.
     warm = extract_shot(deliveries[0], character, config)
     encode_parquet(warm.frames, root / "warm-up.parquet")
@@ -115,7 +115,7 @@ def phases(root: Path) -> dict:
     outcomes = [extract_shot(d, character, config) for d in deliveries]
     t0 = time.perf_counter()
     for outcome in outcomes:
-        store_outcome(paths, "mira", outcome)
+        store_outcome(paths, "mira", outcome, checks_digest(character, config))  # as extract_and_store does, per shot
     rebuild_tables(paths, character, IngestSummary("mira"), {o.delivery.shot_id: o.rows for o in outcomes})
     timing["write"] += time.perf_counter() - t0
     seconds = sum(timing.values())
@@ -133,8 +133,8 @@ def processes(root: Path) -> dict:
     paths = ProjectPaths.at(root)
     shutil.rmtree(paths.tables, ignore_errors=True)
     character = load_character(paths.registry / "mira.yaml")
-    deliveries = plan_ingest(paths, "mira").extract
     config = IngestConfig()
+    deliveries = plan_ingest(paths, character, config).extract
     workers = config.worker_processes()
     with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
         list(pool.map(extract_and_store, repeat(paths), deliveries[:workers], repeat(character), repeat(config)))  # start and warm every worker
@@ -205,12 +205,13 @@ def empty_flow_seconds(runs: int = 7) -> float:
 def plan_unchanged(root: Path, runs: int = 6) -> dict:
     """Seconds to plan an ingest that finds nothing new, with the stat cache and with ``rehash``."""
     paths = ProjectPaths.at(root)
-    remember_hashes(paths, plan_ingest(paths, "mira", rehash=True), [])
-    cached = repeated_runs(runs, lambda: plan_ingest(paths, "mira"))["seconds"]
-    rehashed = repeated_runs(runs, lambda: plan_ingest(paths, "mira", rehash=True))["seconds"]
+    character, config = load_character(paths.registry / "mira.yaml"), IngestConfig()  # as the flow ran (no params.yaml)
+    remember_hashes(paths, plan_ingest(paths, character, config, rehash=True), [])
+    cached = repeated_runs(runs, lambda: plan_ingest(paths, character, config))["seconds"]
+    rehashed = repeated_runs(runs, lambda: plan_ingest(paths, character, config, rehash=True))["seconds"]
     files = [p for p in (paths.shots / "mira").rglob("*") if p.is_file()]
     return {
-        "shots": len(plan_ingest(paths, "mira").unchanged),
+        "shots": len(plan_ingest(paths, character, config).unchanged),
         "bytes": sum(p.stat().st_size for p in files),
         "seconds": cached,
         "rehash_seconds": rehashed,

@@ -178,7 +178,7 @@ def phone_oracle(shots: Path, character: Character, region: str, seeds: int) -> 
     with tempfile.TemporaryDirectory(prefix="a2r-bench-oracle-") as scratch:
         paths = ProjectPaths.at(scratch, shots)
         name = character.character
-        outcomes = [extract_and_store(paths, delivery, character, IngestConfig()) for delivery in plan_ingest(paths, name).extract]
+        outcomes = [extract_and_store(paths, delivery, character, IngestConfig()) for delivery in plan_ingest(paths, character, IngestConfig()).extract]
         rebuild_tables(paths, character, IngestSummary(name), {o.delivery.shot_id: o.rows for o in outcomes if o.accepted})
         data = load_region(paths, character, region, settings.features, settings.train.val_share, FeatureCache(Path(scratch) / "features"))
     phones = sorted({parse_phone(label)[0] for shot in data.train + data.val + data.test for _, _, label in shot.phones})

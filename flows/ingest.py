@@ -101,7 +101,7 @@ def extract(paths: ProjectPaths, batch: list[Delivery], character: Character, co
     """
     work = partial(extract_and_store, paths, character=character, config=config)
     if processes:
-        return extract_on_processes(processes, work, batch, done, partial(store_crash, paths, character.character))
+        return extract_on_processes(processes, work, batch, done, partial(store_crash, paths, character, config))
     outcomes = []
     for delivery in batch:
         outcomes.append(work(delivery))
@@ -148,7 +148,7 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
     name = character.character
     logger = get_run_logger()
     with character_lock(paths, name, config.lock_timeout_s):
-        plan = plan_ingest(paths, name, rehash)
+        plan = plan_ingest(paths, character, config, rehash)
         summary = IngestSummary(name, skipped=[d.shot_id for d in plan.unchanged + plan.unchanged_quarantined], removed=plan.removed)
         # One shot is quicker done here than shipped to a worker process and back.
         processes = config.worker_processes() if len(plan.extract) > 1 else 0

@@ -21,7 +21,7 @@ from a2r.config import IngestConfig
 from a2r.formats import read_curves
 from a2r.ingest import ProjectPaths, plan_ingest, store_crash
 from a2r.rig import load_character
-from tests.deliveries import KEYED, dvc_project, edit_keeping_stats, extract_or_die, run, settle, write_shot
+from tests.deliveries import KEYED, TOY_RIG, dvc_project, edit_keeping_stats, extract_or_die, run, settle, write_project, write_shot
 
 pytestmark = pytest.mark.integration
 
@@ -190,12 +190,43 @@ def test_a_shot_that_kills_its_process_is_quarantined_and_the_others_are_ingeste
     character = load_character(paths.registry / "toy.yaml")
     work = partial(extract_or_die, paths, character=character, config=IngestConfig(), doomed="sh020")
     finished = []
-    outcomes = extract_on_processes(2, work, plan_ingest(paths, "toy").extract, lambda: finished.append(1), partial(store_crash, paths, "toy"))
+    plan = plan_ingest(paths, character, IngestConfig())
+    outcomes = extract_on_processes(2, work, plan.extract, lambda: finished.append(1), partial(store_crash, paths, character, IngestConfig()))
     assert [(o.delivery.shot_id, o.accepted) for o in outcomes] == [("sh010", True), ("sh020", False), ("sh030", True)]
     assert len(finished) == 3
     report = json.loads(paths.quarantine_report("toy", "sh020").read_text())
     assert [p["check"] for p in report["problems"]] == ["crash"] and len(report["content_sha256"]) == 64
     assert paths.part("toy", "sh010").is_file() and paths.part("toy", "sh030").is_file()
+
+
+def test_a_change_to_the_rig_or_to_a_check_checks_every_shot_again(tmp_path, prefect_harness):
+    from flows.ingest import ingest
+
+    root = write_project(tmp_path / "show")
+    write_shot(root, "good", seed=1)
+    curves = write_shot(root, "bad", seed=3) / "curves.anim"
+    curves.write_text(curves.read_text().replace("brow_ctl", "brows_ctl"))  # a controller the rig lacks
+    [first] = ingest(root=str(root), record_versions=False)
+    assert first.accepted == ["good"] and list(first.quarantined) == ["bad"]
+    (root / "params.yaml").write_text("ingest:\n  workers: 2\n  shots_per_task: 1\n")  # how the work is done
+    [again] = ingest(root=str(root), record_versions=False)
+    assert again.extracted == [] and again.accepted == ["good"] and list(again.quarantined) == ["bad"]
+
+    rig = json.loads(json.dumps(TOY_RIG))
+    rig["controllers"].append({"name": "brows_ctl.raise", "min": -1.0, "max": 1.0})
+    rig["unused"].append("brows_ctl.*")
+    write_project(root, rig)  # the TD adds the controller to the rig
+    paths = ProjectPaths.at(root)
+    plan = plan_ingest(paths, load_character(paths.registry / "toy.yaml"), IngestConfig())
+    assert sorted(d.shot_id for d in plan.changed) == ["bad", "good"] and plan.unchanged == plan.unchanged_quarantined == []
+    [fixed] = ingest(root=str(root), record_versions=False)
+    assert sorted(fixed.extracted) == ["bad", "good"] and fixed.accepted == ["bad", "good"] and fixed.quarantined == {}
+
+    (root / "params.yaml").write_text("ingest:\n  silence_dbfs: 0.0\n")  # a stricter check: nothing peaks at 0 dBFS
+    [strict] = ingest(root=str(root), record_versions=False)  # every shot quarantined: empty tables
+    assert strict.accepted == [] and sorted(strict.quarantined) == ["bad", "good"]
+    assert pd.read_parquet(paths.frames_table("toy")).empty and pd.read_parquet(paths.shots_table("toy")).empty
+    assert "silent" in json.loads(paths.quarantine_report("toy", "good").read_text())["problems"][0]["message"]
 
 
 def test_shot_batches_cap_their_size_and_give_every_process_work():

@@ -11,8 +11,8 @@ import pandas as pd
 import pytest
 
 from a2r.config import IngestConfig
-from a2r.extract import ShotOutcome, extract_shot
-from a2r.ingest import IngestSummary, ProjectPaths, forget_shot, plan_ingest, rebuild_tables, store_outcome
+from a2r.extract import ShotOutcome
+from a2r.ingest import IngestSummary, ProjectPaths, extract_and_store, forget_shot, plan_ingest, rebuild_tables
 from a2r.rig import Character, load_character
 from a2r.tables import ControllerFrames, ShotRows, _frame_major, table_digest, validation_problems
 from tests.deliveries import write_project, write_shot
@@ -139,9 +139,7 @@ def _three_stored_shots(tmp_path: Path) -> tuple[ProjectPaths, Character, list[S
         write_shot(root, f"sh{i:03d}", n_frames=30 + 5 * i, seed=i)
     paths = ProjectPaths.at(root)
     character = load_character(paths.registry / "toy.yaml")
-    outcomes = [extract_shot(d, character, IngestConfig()) for d in plan_ingest(paths, "toy").extract]
-    for outcome in outcomes:
-        store_outcome(paths, "toy", outcome)
+    outcomes = [extract_and_store(paths, d, character, IngestConfig()) for d in plan_ingest(paths, character, IngestConfig()).extract]
     return paths, character, outcomes
 
 
@@ -189,14 +187,13 @@ def test_the_plan_hashes_only_the_shots_the_last_ingest_saw(tmp_path: Path) -> N
         write_shot(root, f"sh{i:03d}", n_frames=30, seed=i)
     paths = ProjectPaths.at(root)
     character = load_character(paths.registry / "toy.yaml")
-    first = plan_ingest(paths, "toy")
+    first = plan_ingest(paths, character, IngestConfig())
     assert [d.content_sha256 for d in first.extract] == [None, None]  # new: hashed where they are extracted
     for delivery in first.extract:
-        outcome = extract_shot(delivery, character, IngestConfig())
+        outcome = extract_and_store(paths, delivery, character, IngestConfig())
         assert outcome.delivery.content_sha256 == delivery.hashed().content_sha256
-        store_outcome(paths, "toy", outcome)
     write_shot(root, "sh002", n_frames=30, seed=2)
-    again = plan_ingest(paths, "toy")
+    again = plan_ingest(paths, character, IngestConfig())
     assert [d.shot_id for d in again.unchanged] == ["sh000", "sh001"] and all(d.content_sha256 for d in again.unchanged)
     assert [(d.shot_id, d.content_sha256) for d in again.extract] == [("sh002", None)]
 

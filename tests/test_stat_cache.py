@@ -8,21 +8,22 @@ import shutil
 from pathlib import Path
 
 from a2r.config import IngestConfig
-from a2r.extract import extract_shot
-from a2r.ingest import IngestPlan, ProjectPaths, plan_ingest, remember_hashes, store_outcome
+from a2r.ingest import IngestPlan, ProjectPaths, extract_and_store, plan_ingest, remember_hashes
 from a2r.rig import load_character
 from tests.deliveries import edit_keeping_stats, settle, write_project, write_shot
+
+
+def plan_toy(paths: ProjectPaths, rehash: bool = False) -> IngestPlan:
+    return plan_ingest(paths, load_character(paths.registry / "toy.yaml"), IngestConfig(), rehash)
 
 
 def ingest(paths: ProjectPaths, rehash: bool = False) -> IngestPlan:
     """The flow's steps that decide and remember what changed, without Prefect."""
     character = load_character(paths.registry / "toy.yaml")
-    plan = plan_ingest(paths, "toy", rehash)
-    outcomes = [extract_shot(d, character, IngestConfig()) for d in plan.extract]
-    for outcome in outcomes:
-        store_outcome(paths, "toy", outcome)
-    remember_hashes(paths, plan, [o.delivery for o in outcomes])
-    return plan
+    made = plan_toy(paths, rehash)
+    outcomes = [extract_and_store(paths, d, character, IngestConfig()) for d in made.extract]
+    remember_hashes(paths, made, [o.delivery for o in outcomes])
+    return made
 
 
 def project(tmp_path: Path, settled: bool = True) -> ProjectPaths:
@@ -98,8 +99,8 @@ def test_an_unreadable_or_foreign_cache_means_hashing_everything(tmp_path):
     junks += [json.dumps({"format": "a2r.stat-cache/1", "shots": {"sh000": {**entry, key: "soon"}}}) for key in ("taken_ns", "content_sha256")]
     for junk in junks:
         paths.stat_cache("toy").write_text(junk)
-        plan = plan_ingest(paths, "toy")
-        assert extracted(plan) == ["sh000"] and len(plan.unchanged) == 2
+        planned = plan_toy(paths)
+        assert extracted(planned) == ["sh000"] and len(planned.unchanged) == 2
 
 
 def test_a_shot_with_a_file_it_could_not_take_is_not_remembered(tmp_path):
