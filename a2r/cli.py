@@ -224,6 +224,8 @@ def ingest(
         raise typer.Exit(exit_code)
     console.print(ingest_table(summaries))
     for s in summaries:
+        if s.rechecked:
+            console.print(_rechecked("checked again", s.character, s.rechecked), markup=False, highlight=False, soft_wrap=True)
         for shot_id, lines in s.quarantined.items():
             console.print(f"[bold red]quarantined[/] {s.character}/{shot_id} -> {_shown(paths, paths.quarantine_report(s.character, shot_id))}")
             for line in lines:
@@ -299,7 +301,15 @@ def plan_json(plan: IngestPlan) -> dict:
     deliveries = {"new": plan.new, "changed": plan.changed, "unchanged": plan.unchanged, "unchanged_quarantined": plan.unchanged_quarantined}
     shots = {key: [d.shot_id for d in found] for key, found in deliveries.items()}
     problems = {d.shot_id: [str(p) for p in d.problems] for d in plan.extract if d.problems}
-    return {"character": plan.character, **shots, "removed": plan.removed, "layout_problems": problems}
+    return {"character": plan.character, **shots, "removed": plan.removed, "rechecked": sorted(plan.rechecked), "layout_problems": problems}
+
+
+def _rechecked(done: str, character: str, shots: list[str]) -> str:
+    """Why shots whose files did not change are extracted again."""
+    from a2r.config import IngestConfig
+
+    checks = ", ".join(f"ingest.{name}" for name in IngestConfig.CHECKS)
+    return f"{done} {character}: {len(shots)} shot(s), as the registry entry of {character!r} or an ingest check ({checks}) is not the one they were checked against"
 
 
 def print_plans(plans: list[IngestPlan]) -> None:
@@ -308,6 +318,8 @@ def print_plans(plans: list[IngestPlan]) -> None:
     rows = [(label, [f"{len(doc[key]):,}" for doc in documents]) for key, label, _ in PLAN_ROWS]
     console.print(figures_table("ingest --dry-run: nothing written", [doc["character"] for doc in documents], rows))
     for doc in documents:
+        if doc["rechecked"]:
+            console.print(_rechecked("will check again", doc["character"], doc["rechecked"]), markup=False, highlight=False, soft_wrap=True)
         for key, _, word in PLAN_ROWS:
             if word and doc[key]:
                 console.print(f"{word} {doc['character']}: {', '.join(doc[key])}", markup=False, highlight=False)

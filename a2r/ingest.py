@@ -102,6 +102,7 @@ class IngestPlan:
     removed: list[str]
     stats: dict[str, FileStats | None]  # by shot id, taken before any read
     known: frozenset[str]  # shot ids the last ingest stored, accepted or quarantined
+    rechecked: frozenset[str]  # of those, the ones checked against another rig or other settings
 
     @property
     def new(self) -> list[Delivery]:
@@ -114,14 +115,13 @@ class IngestPlan:
         return [d for d in self.extract if d.shot_id in self.known]
 
 
-def _stored_hash(path: Path, checks: str) -> tuple[str | None, str | None]:
-    """(shot id, content hash) recorded in a part's record or a quarantine report; no hash when the
-    shot was checked against another rig or other settings (``checks``, see ``checks_digest``)."""
+def _stored(path: Path) -> tuple[str | None, str | None, str | None]:
+    """(shot id, content hash, checks digest) recorded in a part's record or a quarantine report."""
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError):
-        return None, None  # unreadable state is simply redone
-    return record.get("shot"), record.get("content_sha256") if record.get("checks_sha256") == checks else None
+        return None, None, None  # unreadable state is simply redone
+    return record.get("shot"), record.get("content_sha256"), record.get("checks_sha256")
 
 
 def plan_ingest(paths: ProjectPaths, rig: Character, config: IngestConfig, rehash: bool = False) -> IngestPlan:
@@ -135,8 +135,9 @@ def plan_ingest(paths: ProjectPaths, rig: Character, config: IngestConfig, rehas
     them out.
     """
     character, checks = rig.character, checks_digest(rig, config)
-    accepted = dict(_stored_hash(p, checks) for p in (paths.tables / character / "shots").glob("*.json"))
-    quarantined = dict(_stored_hash(p, checks) for p in (paths.quarantine / character).glob("*.json"))
+    records = {kind: [_stored(p) for p in folder.glob("*.json")] for kind, folder in (("accepted", paths.tables / character / "shots"), ("quarantined", paths.quarantine / character))}
+    # A shot checked against another rig or other settings has no hash to match: it is extracted again.
+    accepted, quarantined = ({shot: content if made == checks else None for shot, content, made in records[kind]} for kind in ("accepted", "quarantined"))
     seen = accepted.keys() | quarantined.keys()
     found = discover(paths.shots / character, character, hashed=False)
     stats = {d.shot_id: FileStats.of(d) for d in found}  # before anything reads the files
@@ -154,7 +155,8 @@ def plan_ingest(paths: ProjectPaths, rig: Character, config: IngestConfig, rehas
             extract.append(d)
     present = {d.shot_id for d in deliveries}
     removed = sorted((set(accepted) | set(quarantined)) - present - {None})
-    return IngestPlan(character, extract, unchanged, unchanged_bad, removed, stats, frozenset(seen - {None}))
+    rechecked = {shot for shot, _, made in records["accepted"] + records["quarantined"] if made != checks} & present
+    return IngestPlan(character, extract, unchanged, unchanged_bad, removed, stats, frozenset(seen - {None}), frozenset(rechecked))
 
 
 def delivered_characters(paths: ProjectPaths, registry: Mapping[str, Character]) -> list[str]:
@@ -258,6 +260,7 @@ class IngestSummary:
     skipped: list[str] = field(default_factory=list)
     quarantined: dict[str, list[str]] = field(default_factory=dict)
     removed: list[str] = field(default_factory=list)
+    rechecked: list[str] = field(default_factory=list)  # extracted again because the rig or a check changed
     dropped: dict[str, str] = field(default_factory=dict)
     notes: dict[str, list[str]] = field(default_factory=dict)
     frames: int = 0

@@ -149,7 +149,7 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
     logger = get_run_logger()
     with character_lock(paths, name, config.lock_timeout_s):
         plan = plan_ingest(paths, character, config, rehash)
-        summary = IngestSummary(name, skipped=[d.shot_id for d in plan.unchanged + plan.unchanged_quarantined], removed=plan.removed)
+        summary = IngestSummary(name, skipped=[d.shot_id for d in plan.unchanged + plan.unchanged_quarantined], removed=plan.removed, rechecked=sorted(plan.rechecked))
         # One shot is quicker done here than shipped to a worker process and back.
         processes = config.worker_processes() if len(plan.extract) > 1 else 0
         # The worker processes share out every batch's shots; threads in this process need a batch each.

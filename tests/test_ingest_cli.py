@@ -14,7 +14,7 @@ import psutil
 import pytest
 
 from a2r.ingest import ProjectPaths
-from tests.deliveries import dvc_project, edit_keeping_stats, lock_held_elsewhere, settle, write_project, write_shot
+from tests.deliveries import TOY_RIG, dvc_project, edit_keeping_stats, lock_held_elsewhere, settle, write_project, write_shot
 from tests.test_ingest_flow import dvc_status
 
 pytestmark = pytest.mark.integration
@@ -138,7 +138,7 @@ def test_json_output_for_scripts(tmp_path):
     assert set(toy["dropped"]) == {"ear_ctl.wiggle", "lid_ctl.blink"}
 
     plan = json.loads(a2r(root, "--dry-run", "--json").stdout)
-    assert plan == {"dry_run": True, "characters": [{"character": "toy", "new": [], "changed": [], "unchanged": ["sh010"], "unchanged_quarantined": ["sh020"], "removed": [], "layout_problems": {}}]}
+    assert plan == {"dry_run": True, "characters": [{"character": "toy", "new": [], "changed": [], "unchanged": ["sh010"], "unchanged_quarantined": ["sh020"], "removed": [], "rechecked": [], "layout_problems": {}}]}
 
 
 def test_an_ingest_that_waits_too_long_for_the_lock_says_so_in_one_line(tmp_path):
@@ -171,6 +171,24 @@ def test_an_ingest_that_waits_too_long_for_dvc_says_so_and_a_rerun_records_the_v
     assert again.returncode == 0, again.stderr
     assert summary_figures(again.stdout)["extracted (new or changed)"] == ["0"]
     assert dvc_status(root) == {}
+
+
+def test_shots_checked_again_after_a_rig_change_are_said_to_be_so(tmp_path):
+    root = write_project(tmp_path / "show")
+    write_shot(root, "sh010", seed=1)
+    write_shot(root, "sh020", seed=2)
+    assert a2r(root, "--no-dvc").returncode == 0
+    rig = json.loads(json.dumps(TOY_RIG))
+    rig["controllers"][0]["max"] = 2.0  # a range corrected in the registry
+    write_project(root, rig)
+    why = "2 shot(s), as the registry entry of 'toy' or an ingest check (ingest.silence_dbfs, ingest.audio_slack_frames) is not the one"
+    dry = a2r(root, "--dry-run")
+    assert f"will check again toy: {why}" in dry.stdout and summary_figures(dry.stdout)["changed (extracted again)"] == ["2"], dry.stdout
+    done = a2r(root, "--no-dvc")
+    assert done.returncode == 0 and f"checked again toy: {why}" in done.stdout, done.stdout
+    assert summary_figures(done.stdout)["extracted (new or changed)"] == ["2"]
+    [plan] = json.loads(a2r(root, "--dry-run", "--json").stdout)["characters"]
+    assert plan["rechecked"] == [] and plan["unchanged"] == ["sh010", "sh020"]
 
 
 def test_rehash_reads_files_whose_size_and_mtime_say_unchanged(tmp_path):

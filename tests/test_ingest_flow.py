@@ -219,8 +219,10 @@ def test_a_change_to_the_rig_or_to_a_check_checks_every_shot_again(tmp_path, pre
     paths = ProjectPaths.at(root)
     plan = plan_ingest(paths, load_character(paths.registry / "toy.yaml"), IngestConfig())
     assert sorted(d.shot_id for d in plan.changed) == ["bad", "good"] and plan.unchanged == plan.unchanged_quarantined == []
+    assert plan.rechecked == {"bad", "good"}
     [fixed] = ingest(root=str(root), record_versions=False)
     assert sorted(fixed.extracted) == ["bad", "good"] and fixed.accepted == ["bad", "good"] and fixed.quarantined == {}
+    assert fixed.rechecked == ["bad", "good"]
 
     (root / "params.yaml").write_text("ingest:\n  silence_dbfs: 0.0\n")  # a stricter check: nothing peaks at 0 dBFS
     [strict] = ingest(root=str(root), record_versions=False)  # every shot quarantined: empty tables
