@@ -104,9 +104,12 @@ def region_tables(
     """
     name = character.character
     frames_path, shots_path = paths.frames_table(name), paths.shots_table(name)
-    for table in (frames_path, shots_path):
+    for table in (frames_path, shots_path, paths.report(name)):
         if not table.is_file():
             raise DataError(f"{table}: no table for {name!r}; run `a2r ingest` first")
+    if json.loads(paths.report(name).read_text(encoding="utf-8")).get("rig_sha256") != character.digest():
+        # Its controllers, regions or fps are not those the tables were checked against.
+        raise DataError(f"{paths.registry}: the registry entry of {name!r} changed since the last ingest; run `a2r ingest` first")
     wanted = character.region_controllers(region)
     frames = pd.read_parquet(frames_path, filters=[("controller", "in", wanted)])
     shots = pd.read_parquet(shots_path).sort_values("shot").reset_index(drop=True)

@@ -51,7 +51,7 @@ class ShotOutcome:
 def checks_digest(character: Character, config: IngestConfig) -> str:
     """What a shot is checked against besides its own files: the character's registry entry and the
     settings that decide acceptance. A shot stored under another digest is extracted again."""
-    document = {"character": character.model_dump(mode="json"), **{name: getattr(config, name) for name in config.CHECKS}}
+    document = {"rig": character.digest(), **{name: getattr(config, name) for name in config.CHECKS}}
     return hashlib.sha256(json.dumps(document, sort_keys=True).encode()).hexdigest()
 
 

@@ -325,6 +325,7 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
         "frames": summary.frames,
         "controller_frames": summary.controller_frames,
         "table_digest": summary.table_digest,
+        "rig_sha256": character.digest(),  # training refuses tables made under another registry entry
     }
     write_text_atomic(paths.report(name), json.dumps(report, indent=1) + "\n")
     return summary

@@ -10,6 +10,7 @@ controller``.
 
 from __future__ import annotations
 
+import hashlib
 import re
 from fnmatch import fnmatchcase
 from pathlib import Path
@@ -124,6 +125,10 @@ class Character(StrictModel):
                 message = f"controller {name!r} is in no region; add it to a region or to 'unused'"
                 raise LocatedError(("controllers", i, "name"), message)
         return self
+
+    def digest(self) -> str:
+        """sha256 of the entry as validated (not of its YAML text): tables made under another are stale."""
+        return hashlib.sha256(self.model_dump_json().encode()).hexdigest()
 
     def region_controllers(self, region: str) -> list[str]:
         """The controllers of ``region``, in rig order; KeyError for an unknown region."""

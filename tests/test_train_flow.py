@@ -250,6 +250,25 @@ def test_audio_or_phones_that_changed_since_ingest_are_named_in_one_line(trainab
     assert "Traceback" not in run.stderr and "ERROR" not in run.stderr, run.stderr
 
 
+def test_tables_made_under_another_registry_entry_are_refused_until_ingested_again(trainable_project, tmp_path):
+    from a2r.dataset import region_tables
+    from a2r.ingest import ProjectPaths
+    from a2r.rig import load_registry
+    from flows.ingest import run_ingest
+
+    root = copy_project(trainable_project, tmp_path / "show")
+    registry = root / "registry" / "mira.yaml"
+    edited = registry.read_text().replace("{name: jaw_ctl.side, min: -1.0, max: 1.0", "{name: jaw_ctl.side, min: -2.0, max: 2.0")
+    assert edited != registry.read_text()
+    registry.write_text(edited)  # a range corrected in the registry after the ingest
+    run = subprocess.run([sys.executable, "-m", "a2r", "train", "mira", "--root", str(root)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and "the registry entry of 'mira' changed since the last ingest; run `a2r ingest` first" in run.stderr
+    assert len(run.stderr.splitlines()) == 1, run.stderr
+    [summary] = run_ingest(root, "mira", record_versions=False)
+    assert summary.rechecked and not summary.quarantined
+    region_tables(ProjectPaths.at(root), load_registry(root / "registry")["mira"], "mouth", 0.2)  # accepted now
+
+
 def test_one_process_at_a_time_trains_a_region(trainable_project, tmp_path):
     from a2r.experiment import TrainingBusy, training_lock
     from flows.train import train_region
