@@ -135,9 +135,10 @@ def plan_ingest(paths: ProjectPaths, rig: Character, config: IngestConfig, rehas
     them out.
     """
     character, checks = rig.character, checks_digest(rig, config)
-    records = {kind: [_stored(p) for p in folder.glob("*.json")] for kind, folder in (("accepted", paths.tables / character / "shots"), ("quarantined", paths.quarantine / character))}
+    folders = {"accepted": paths.tables / character / "shots", "quarantined": paths.quarantine / character}
+    records = {kind: [_stored(p) for p in folder.glob("*.json")] for kind, folder in folders.items()}
     # A shot checked against another rig or other settings has no hash to match: it is extracted again.
-    accepted, quarantined = ({shot: content if made == checks else None for shot, content, made in records[kind]} for kind in ("accepted", "quarantined"))
+    accepted, quarantined = ({shot: content if made == checks else None for shot, content, made in records[kind]} for kind in folders)
     seen = accepted.keys() | quarantined.keys()
     found = discover(paths.shots / character, character, hashed=False)
     stats = {d.shot_id: FileStats.of(d) for d in found}  # before anything reads the files
