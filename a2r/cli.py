@@ -53,6 +53,12 @@ def _fail(message: str) -> None:
     raise typer.Exit(EXIT_BAD_INPUT)
 
 
+def _line(text: str) -> None:
+    """Print ``text`` as it is: no markup, and never cut at the terminal's width, so a log or a
+    grep sees each problem, note or path on one line."""
+    console.print(text, markup=False, highlight=False, soft_wrap=True)
+
+
 @contextmanager
 def _one_line_for(*errors: type[Exception]) -> Iterator[None]:
     """Report ``errors`` raised in the block in one line and exit 2.
@@ -225,20 +231,20 @@ def ingest(
     console.print(ingest_table(summaries))
     for s in summaries:
         if s.rechecked:
-            console.print(_rechecked("checked again", s.character, s.rechecked), markup=False, highlight=False, soft_wrap=True)
+            _line(_rechecked("checked again", s.character, s.rechecked))
         for shot_id, lines in s.quarantined.items():
-            console.print(f"[bold red]quarantined[/] {s.character}/{shot_id} -> {_shown(paths, paths.quarantine_report(s.character, shot_id))}")
+            console.print(f"[bold red]quarantined[/] {s.character}/{shot_id} -> {_shown(paths, paths.quarantine_report(s.character, shot_id))}", soft_wrap=True)
             for line in lines:
-                console.print(f"  {line}", markup=False, highlight=False)
+                _line(f"  {line}")
         for controller, why in s.dropped.items():
-            console.print(f"dropped {s.character} {controller}: {why}", markup=False, highlight=False)
+            _line(f"dropped {s.character} {controller}: {why}")
         by_note: dict[str, list[str]] = {}
         for shot_id, notes in sorted(s.notes.items()):
             for note in notes:
                 by_note.setdefault(note, []).append(shot_id)
         for note, shot_ids in by_note.items():
             shown = ", ".join(shot_ids[:3]) + (f" and {len(shot_ids) - 3} more" if len(shot_ids) > 3 else "")
-            console.print(f"note {s.character}: {note} ({shown})", markup=False, highlight=False)
+            _line(f"note {s.character}: {note} ({shown})")
     raise typer.Exit(exit_code)
 
 
@@ -319,13 +325,13 @@ def print_plans(plans: list[IngestPlan]) -> None:
     console.print(figures_table("ingest --dry-run: nothing written", [doc["character"] for doc in documents], rows))
     for doc in documents:
         if doc["rechecked"]:
-            console.print(_rechecked("will check again", doc["character"], doc["rechecked"]), markup=False, highlight=False, soft_wrap=True)
+            _line(_rechecked("will check again", doc["character"], doc["rechecked"]))
         for key, _, word in PLAN_ROWS:
             if word and doc[key]:
-                console.print(f"{word} {doc['character']}: {', '.join(doc[key])}", markup=False, highlight=False)
+                _line(f"{word} {doc['character']}: {', '.join(doc[key])}")
         for shot_id, problems in doc["layout_problems"].items():
             for problem in problems:
-                console.print(f"will quarantine {doc['character']}/{shot_id}: {problem}", markup=False, highlight=False)
+                _line(f"will quarantine {doc['character']}/{shot_id}: {problem}")
 
 
 # The rows of the train/evaluate table: (metric key, label, format).
@@ -405,7 +411,7 @@ def train(
         results = run_training(root, character, regions)
     console.print(metrics_table(f"{character}: held-out shots (values as a share of each controller's range)", [(r.region, r.metrics) for r in results]))
     for r in results:
-        console.print(f"{r.region}: metrics/{character}-{r.region}.json, plots {', '.join(p.relative_to(root).as_posix() for p in r.plots)}, MLflow run {r.run_id}", markup=False, highlight=False)
+        _line(f"{r.region}: metrics/{character}-{r.region}.json, plots {', '.join(p.relative_to(root).as_posix() for p in r.plots)}, MLflow run {r.run_id}")
 
 
 @app.command()
@@ -469,4 +475,4 @@ def demo_show(
     console.print(figures_table(f"demo show ({size}, seed {seed}) in {time.perf_counter() - started:.1f} s", [s.character for s in shows], rows))
     console.print("keys/s: median over keyed controllers; lead: frames mouth keys come before vowel onsets")
     for s in shows:
-        console.print(f"{s.character}: {s.picture}", markup=False, highlight=False)
+        _line(f"{s.character}: {s.picture}")

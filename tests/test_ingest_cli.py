@@ -52,6 +52,9 @@ def test_exit_codes_and_summary(tmp_path):
     some_bad = a2r(root, "--no-dvc")
     assert some_bad.returncode == 3, some_bad.stdout + some_bad.stderr
     assert "quarantined toy/sh020" in some_bad.stdout and "smug" in some_bad.stdout
+    # Each problem is one line, however long, at a pipe's 80 columns: a log or a grep sees it whole.
+    [problem] = [line for line in some_bad.stdout.splitlines() if "smug" in line]
+    assert problem.startswith("  shot.yaml: ") and problem.endswith("[emotion]") and len(problem) > 80, problem
     # The summary reads whole at a pipe's 80 columns: nothing cut short, every figure in place
     # (ear_ctl.wiggle is never keyed and lid_ctl.blink never moves: two controllers dropped).
     assert "…" not in some_bad.stdout
