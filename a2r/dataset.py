@@ -93,9 +93,18 @@ def _role(split: Split, shot: str, holdout: bool) -> str | None:
     return split.role(shot) or ("test" if holdout else None)
 
 
-def region_tables(
-    paths: ProjectPaths, character: Character, region: str, val_share: float, split: Split | None = None
-) -> tuple[pd.DataFrame, pd.DataFrame, list[str], Split]:
+@dataclass(frozen=True)
+class RegionTables:
+    """A region's part of the character's tables, checked for training."""
+
+    frames: pd.DataFrame  # the long table's rows of the region's controllers
+    shots: pd.DataFrame  # the per-shot table, by shot name
+    controllers: list[str]  # the region's keyed controllers, in rig order
+    split: Split
+    table_digest: str  # from the tables' report
+
+
+def region_tables(paths: ProjectPaths, character: Character, region: str, val_share: float, split: Split | None = None) -> RegionTables:
     """The region's rows of the character's tables, its keyed controllers and the split, read from
     the tables alone (no audio): raises DataError for anything that would stop training, so the
     CLI can say so before it starts a flow.
@@ -107,7 +116,8 @@ def region_tables(
     for table in (frames_path, shots_path, paths.report(name)):
         if not table.is_file():
             raise DataError(f"{table}: no table for {name!r}; run `a2r ingest` first")
-    if json.loads(paths.report(name).read_text(encoding="utf-8")).get("rig_sha256") != character.digest():
+    report = json.loads(paths.report(name).read_text(encoding="utf-8"))
+    if report.get("rig_sha256") != character.digest():
         # Its controllers, regions or fps are not those the tables were checked against.
         raise DataError(f"{paths.registry}: the registry entry of {name!r} changed since the last ingest; run `a2r ingest` first")
     wanted = character.region_controllers(region)
@@ -122,7 +132,7 @@ def region_tables(
     roles = [_role(split, shot, holdout) for shot, holdout in zip(shots["shot"], shots["holdout"])]
     if "train" not in roles or "val" not in roles:
         raise DataError(f"{name}: {roles.count('train')} training and {roles.count('val')} validation shots; need at least one of each")
-    return frames, shots, controllers, split
+    return RegionTables(frames, shots, controllers, split, report["table_digest"])
 
 
 def load_region(
@@ -142,7 +152,8 @@ def load_region(
     (a trained model's own), else with statistics measured on the training shots.
     """
     name = character.character
-    frames, shots, controllers, split = region_tables(paths, character, region, val_share, split)
+    tables = region_tables(paths, character, region, val_share, split)
+    frames, shots, controllers, split = tables.frames, tables.shots, tables.controllers, tables.split
     ranges = np.array([(character.controller(c).min, character.controller(c).max) for c in controllers])
     span = ranges[:, 1] - ranges[:, 0]
     emotions = emotion_columns(character.emotions)
@@ -185,5 +196,4 @@ def load_region(
     stats = mel_stats or MelStats.fit([s.windows for s in data["train"]])
     for shot in data["train"] + data["val"] + data["test"]:
         shot.windows = stats.apply(shot.windows)
-    report = json.loads(paths.report(name).read_text(encoding="utf-8"))
-    return RegionData(name, region, character.fps, controllers, ranges, list(character.emotions), features, data["train"], data["val"], data["test"], stats, report["table_digest"], split)
+    return RegionData(name, region, character.fps, controllers, ranges, list(character.emotions), features, data["train"], data["val"], data["test"], stats, tables.table_digest, split)

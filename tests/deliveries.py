@@ -10,7 +10,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import chdir, contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -133,6 +133,14 @@ def dvc_project(root: Path) -> Path:
     run("git", "init", "-q", cwd=root)
     run(sys.executable, "-m", "dvc", "init", "-q", cwd=root)
     return root
+
+
+def dvc_status(root: Path) -> dict:
+    """DVC's status of what ingest records (the train stages have not run here)."""
+    from dvc.repo import Repo
+
+    with chdir(root), Repo(str(root)) as repo:  # DVC resolves targets against the working directory
+        return repo.status(targets=["ingest", "data/shots.dvc"])
 
 
 def extract_or_die(paths, delivery, character, config, doomed: str):

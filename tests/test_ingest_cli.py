@@ -14,8 +14,7 @@ import psutil
 import pytest
 
 from a2r.ingest import ProjectPaths
-from tests.deliveries import TOY_RIG, dvc_project, edit_keeping_stats, lock_held_elsewhere, settle, write_project, write_shot
-from tests.test_ingest_flow import dvc_status
+from tests.deliveries import TOY_RIG, dvc_project, dvc_status, edit_keeping_stats, lock_held_elsewhere, settle, write_project, write_shot
 
 pytestmark = pytest.mark.integration
 

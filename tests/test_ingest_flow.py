@@ -7,7 +7,6 @@ import os
 import shutil
 import signal
 import sys
-from contextlib import chdir
 from datetime import datetime, timezone
 from functools import partial
 from pathlib import Path
@@ -21,17 +20,9 @@ from a2r.config import IngestConfig
 from a2r.formats import read_curves
 from a2r.ingest import ProjectPaths, plan_ingest, store_crash
 from a2r.rig import load_character
-from tests.deliveries import KEYED, TOY_RIG, dvc_project, edit_keeping_stats, extract_or_die, run, settle, write_project, write_shot
+from tests.deliveries import KEYED, TOY_RIG, dvc_project, dvc_status, edit_keeping_stats, extract_or_die, run, settle, write_project, write_shot
 
 pytestmark = pytest.mark.integration
-
-
-def dvc_status(root: Path) -> dict:
-    """DVC's status of what ingest records (the train stages have not run here)."""
-    from dvc.repo import Repo
-
-    with chdir(root), Repo(str(root)) as repo:  # DVC resolves targets against the working directory
-        return repo.status(targets=["ingest", "data/shots.dvc"])
 
 
 def snapshot(folder: Path) -> dict[str, tuple[bytes, int]]:
