@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-import pyarrow
 
 from a2r.audio_io import AudioError, load_audio, peak_dbfs
 from a2r.config import IngestConfig
@@ -105,12 +104,12 @@ def frame_range(clip: Clip, spec: ShotSpec) -> tuple[int, int]:
     return start, math.ceil(last - KEY_TIME_TOLERANCE)
 
 
-def controller_frames(clip: Clip, character: Character, shot_id: str, start: int, end: int) -> pd.DataFrame:
-    """The long table of one shot: every face controller at every frame (rest value where unkeyed)."""
+def shot_rows(clip: Clip, character: Character, shot_id: str, start: int, end: int) -> ShotRows:
+    """The long table's rows of one shot: every face controller at every frame (rest value where unkeyed)."""
     frames = np.arange(start, end + 1, dtype=np.int64)
     names = face_controllers(character)
     n = len(frames)
-    values = np.empty((len(names), n))
+    values = np.empty((len(names), n))  # (controllers, frames)
     is_key = np.zeros((len(names), n), dtype=bool)
     in_slope = np.full((len(names), n), np.nan)
     out_slope = np.full((len(names), n), np.nan)
@@ -129,23 +128,12 @@ def controller_frames(clip: Clip, character: Character, shot_id: str, start: int
         is_key[row, columns] = True
         in_slope[row, columns] = ins[on_frame]
         out_slope[row, columns] = outs[on_frame]
-    # Frame-major order: (shot, frame, controller) like the table's contract.
-    return pd.DataFrame(
-        {
-            "shot": _text([shot_id], np.zeros(n * len(names), dtype=np.int64)),
-            "frame": np.repeat(frames, len(names)),
-            "controller": _text(names, np.tile(np.arange(len(names)), n)),
-            "value": values.T.ravel(),
-            "is_key": is_key.T.ravel(),
-            "in_slope": in_slope.T.ravel(),
-            "out_slope": out_slope.T.ravel(),
-        }
-    )
+    return ShotRows.frame_major(shot_id, frames, names, values, is_key, in_slope, out_slope)
 
 
-def _text(words: list[str], picks: np.ndarray) -> pd.Series:
-    """A str column of ``words[picks]``, gathered by Arrow (a few times faster than from Python strings)."""
-    return pd.Series(pyarrow.array(words, pyarrow.large_string()).take(picks), dtype="str")
+def controller_frames(clip: Clip, character: Character, shot_id: str, start: int, end: int) -> pd.DataFrame:
+    """The long table of one shot as a pandas frame, in the table's (shot, frame, controller) order."""
+    return shot_rows(clip, character, shot_id, start, end).frames
 
 
 def extract_shot(delivery: Delivery, character: Character, config: IngestConfig) -> ShotOutcome:
@@ -192,7 +180,8 @@ def extract_shot(delivery: Delivery, character: Character, config: IngestConfig)
         )
         return ShotOutcome(delivery, problems=(Problem("audio.too_short", message, file=delivery.audio.name),), notes=tuple(notes))
 
-    frames = controller_frames(clip, character, delivery.shot_id, start, end)
+    rows = shot_rows(clip, character, delivery.shot_id, start, end)
+    frames = rows.frames
     table_problems = validation_problems(
         frames, ControllerFrames, lambda row: f"frame {frames['frame'].iat[row]}, controller {frames['controller'].iat[row]}"
     )
@@ -219,4 +208,4 @@ def extract_shot(delivery: Delivery, character: Character, config: IngestConfig)
         "n_keys": int(frames["is_key"].sum()),
         "content_sha256": delivery.content_sha256,
     }
-    return ShotOutcome(delivery, rows=ShotRows.of(frames), shot=shot, notes=tuple(notes))
+    return ShotOutcome(delivery, rows=rows, shot=shot, notes=tuple(notes))

@@ -251,6 +251,35 @@ class ShotRows:
         return cls._with_stats(table, _row_hashes(frames))
 
     @classmethod
+    def frame_major(
+        cls, shot_id: str, frames: np.ndarray, controllers: Sequence[str], value: np.ndarray, is_key: np.ndarray, in_slope: np.ndarray, out_slope: np.ndarray
+    ) -> ShotRows:
+        """One shot's rows, frame after frame, from its (controllers, frames) arrays, as extraction makes them.
+
+        Built in Arrow directly, the text columns as codes into their few names: converting a pandas
+        frame and dictionary-encoding its names again (hashing every row's strings) cost more.
+        """
+        width, n = len(controllers), len(frames)
+        codes = {"shot": np.zeros(n * width, dtype=np.int32), "controller": np.tile(np.arange(width, dtype=np.int32), n)}
+        names = {"shot": [shot_id], "controller": list(controllers)}
+        numbers = {
+            "frame": np.repeat(np.asarray(frames, dtype=np.int64), width),
+            "value": value.T.ravel(),
+            "is_key": is_key.T.ravel(),
+            "in_slope": in_slope.T.ravel(),  # (controllers, frames) -> frame-major rows
+            "out_slope": out_slope.T.ravel(),
+        }
+        arrays = {
+            name: pyarrow.DictionaryArray.from_arrays(codes[name], pyarrow.array(names[name], pyarrow.large_string()))
+            if name in TEXT_COLUMNS
+            else pyarrow.array(numbers[name], from_pandas=True)  # NaN slopes -> null, as from a pandas frame
+            for name in ControllerFrames.to_schema().columns
+        }
+        # pandas hashes a categorical through its categories, to the same values as the strings themselves.
+        hashed = pd.DataFrame({name: pd.Categorical.from_codes(codes[name], names[name]) if name in TEXT_COLUMNS else numbers[name] for name in arrays})
+        return cls._with_stats(pyarrow.table(arrays), _row_hashes(hashed))
+
+    @classmethod
     def _with_stats(cls, table: pyarrow.Table, row_hashes: np.ndarray) -> ShotRows:
         controller = table.column("controller").combine_chunks()
         codes, names = controller.indices.to_numpy(), controller.dictionary.to_numpy(zero_copy_only=False)
@@ -266,7 +295,14 @@ class ShotRows:
     @property
     def frames(self) -> pd.DataFrame:
         """The rows as a pandas frame of the long table (str text columns)."""
-        return self.table.to_pandas().astype({c: "str" for c in TEXT_COLUMNS})
+        columns = {}
+        for name, column in zip(self.table.column_names, self.table.columns):
+            if name in TEXT_COLUMNS:
+                column = column.combine_chunks()  # gathered by Arrow: a few times faster than from Python strings
+                columns[name] = pd.Series(column.dictionary.take(column.indices), dtype="str")
+            else:
+                columns[name] = column.to_numpy()  # null slopes -> NaN
+        return pd.DataFrame(columns)
 
 
 def write_part(rows: ShotRows, path: Path) -> None:

@@ -47,12 +47,12 @@ from a2r.audio_io import load_audio
 from a2r.config import IngestConfig
 from a2r.curves import Clip, Curve, Key, Tangent
 from a2r.env import use_embedded_defaults
-from a2r.extract import checks_digest, controller_frames, extract_shot, face_controllers, frame_range
+from a2r.extract import checks_digest, extract_shot, face_controllers, frame_range, shot_rows
 from a2r.formats import read_curves, write_curves
 from a2r.ingest import IngestSummary, ProjectPaths, extract_and_store, plan_ingest, rebuild_tables, remember_hashes, store_outcome
 from a2r.rig import load_character
 from a2r.shots import load_shot_spec
-from a2r.tables import ControllerFrames, ShotRows, encode_parquet, validation_problems
+from a2r.tables import ControllerFrames, encode_parquet, validation_problems
 
 HERE = Path(__file__).resolve().parent
 GOAL = 500_000  # controller-frames per second, on a 2-core machine
@@ -99,17 +99,14 @@ def phases(root: Path) -> dict:
         d.hashed({d.audio.name: audio.info.sha256})  # the content hash, as extraction makes it
         t2 = time.perf_counter()
         start, end = frame_range(clip, spec)
-        frames = controller_frames(clip, character, d.shot_id, start, end)
+        frames = shot_rows(clip, character, d.shot_id, start, end).frames  # the rows the rebuild joins, and the frame pandera checks
         t3 = time.perf_counter()
         assert not validation_problems(frames, ControllerFrames)
         t4 = time.perf_counter()
-        ShotRows.of(frames)  # the row hashes and stats the rebuild joins: part of writing
-        t5 = time.perf_counter()
         timing["parse"] += t1 - t0
         timing["audio"] += t2 - t1
         timing["evaluate"] += t3 - t2
         timing["validate"] += t4 - t3
-        timing["write"] += t5 - t4
         total_cf += len(frames)
     # Writing: store every outcome and rebuild the character tables, as the flow does.
     outcomes = [extract_shot(d, character, config) for d in deliveries]

@@ -211,3 +211,22 @@ def test_the_digest_and_the_dropped_controllers_are_those_of_the_whole_written_t
     pd.testing.assert_frame_equal(frames, whole[~whole["controller"].isin(list(summary.dropped))].reset_index(drop=True))
     expected = whole.groupby("controller", sort=False).agg(keyed=("is_key", "any"), low=("value", "min"), high=("value", "max"))
     pd.testing.assert_frame_equal(ShotRows.of(whole).stats, expected, check_dtype=False)
+
+
+def test_rows_built_as_extraction_lays_them_out_equal_the_rows_of_their_pandas_frame() -> None:
+    # Extraction builds a shot's Arrow rows, hashes and stats directly; the rebuild joins them with
+    # rows read back from parts: both must be what ShotRows.of makes of the same pandas frame.
+    rng = np.random.default_rng(3)
+    controllers, frames = ["jaw_ctl.open", "lip_ctl.pucker", "brow_ctl.raise"], np.arange(1001, 1011)
+    value = rng.normal(size=(3, 10))
+    is_key = rng.random((3, 10)) < 0.3
+    in_slope, out_slope = (np.where(is_key, rng.normal(size=(3, 10)), np.nan) for _ in range(2))
+    built = ShotRows.frame_major("sh007", frames, controllers, value, is_key, in_slope, out_slope)
+    of_frame = ShotRows.of(built.frames)
+    assert built.table.equals(of_frame.table) and built.table.column("in_slope").null_count == (~is_key).sum()
+    assert np.array_equal(built.row_hashes, of_frame.row_hashes)
+    pd.testing.assert_frame_equal(built.stats, of_frame.stats)
+    table = built.frames  # frame after frame, the controllers in the given order within each
+    assert table["controller"].tolist() == controllers * 10 and table["frame"].tolist() == np.repeat(frames, 3).tolist()
+    assert np.array_equal(table["value"], value.T.ravel()) and np.array_equal(table["is_key"], is_key.T.ravel())
+    assert not validation_problems(table, ControllerFrames)
