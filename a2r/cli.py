@@ -314,8 +314,10 @@ def _rechecked(done: str, character: str, shots: list[str]) -> str:
     """Why shots whose files did not change are extracted again."""
     from a2r.config import IngestConfig
 
-    checks = ", ".join(f"ingest.{name}" for name in IngestConfig.CHECKS)
-    return f"{done} {character}: {len(shots)} shot(s), as the registry entry of {character!r} or an ingest check ({checks}) is not the one they were checked against"
+    return (
+        f"{done} {character}: {len(shots)} shot(s), as the registry entry of {character!r} or an ingest check "
+        f"({IngestConfig.checks_named()}) is not the one they were checked against"
+    )
 
 
 def print_plans(plans: list[IngestPlan]) -> None:

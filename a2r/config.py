@@ -36,6 +36,11 @@ class IngestConfig(BaseModel):
     processes: int | None = Field(None, ge=0)  # worker processes extraction runs in: None one per core, 0 in the flow's own
     lock_timeout_s: float = 600.0  # how long an ingest waits for another one on the same character
 
+    @classmethod
+    def checks_named(cls) -> str:
+        """The acceptance settings as params.yaml names them, for messages: ``ingest.silence_dbfs, ...``."""
+        return ", ".join(f"ingest.{name}" for name in cls.CHECKS)
+
     def worker_processes(self) -> int:
         """How many extraction processes to run (``processes`` None: one per core this process may use)."""
         return usable_cores() if self.processes is None else self.processes

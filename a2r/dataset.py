@@ -16,6 +16,8 @@ import pandas as pd
 
 from a2r.audio import FeatureCache, FeatureConfig, MelStats, shot_windows
 from a2r.audio_io import AudioError
+from a2r.config import ConfigError, IngestConfig, load_params, section
+from a2r.extract import checks_digest
 from a2r.ingest import ProjectPaths
 from a2r.phones import PhonesError, read_phones
 from a2r.progress import track
@@ -120,6 +122,14 @@ def region_tables(paths: ProjectPaths, character: Character, region: str, val_sh
     if report.get("rig_sha256") != character.digest():
         # Its controllers, regions or fps are not those the tables were checked against.
         raise DataError(f"{paths.registry}: the registry entry of {name!r} changed since the last ingest; run `a2r ingest` first")
+    params = paths.root / "params.yaml"
+    try:
+        config = section(load_params(params), "ingest", IngestConfig)  # the acceptance settings now
+    except ConfigError as exc:
+        raise DataError(str(exc)) from None
+    if report.get("checks_sha256") != checks_digest(character, config):
+        # A stricter silence threshold, say, would now quarantine shots the tables hold.
+        raise DataError(f"{params}: the ingest checks ({IngestConfig.checks_named()}) changed since the last ingest; run `a2r ingest` first")
     wanted = character.region_controllers(region)
     frames = pd.read_parquet(frames_path, filters=[("controller", "in", wanted)])
     shots = pd.read_parquet(shots_path).sort_values("shot").reset_index(drop=True)

@@ -286,7 +286,9 @@ class IngestSummary:
         return sorted(set(self.extracted) & set(self.accepted)) + self.removed
 
 
-def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSummary, fresh: Mapping[str, ShotRows] | None = None) -> IngestSummary:
+def rebuild_tables(
+    paths: ProjectPaths, character: Character, config: IngestConfig, summary: IngestSummary, fresh: Mapping[str, ShotRows] | None = None
+) -> IngestSummary:
     """Concatenate every accepted shot's rows into the character's tables and write them atomically.
 
     ``fresh`` holds the rows of shots this run stored, by shot id: used as they are, not read back.
@@ -326,7 +328,8 @@ def rebuild_tables(paths: ProjectPaths, character: Character, summary: IngestSum
         "frames": summary.frames,
         "controller_frames": summary.controller_frames,
         "table_digest": summary.table_digest,
-        "rig_sha256": character.digest(),  # training refuses tables made under another registry entry
+        "rig_sha256": character.digest(),  # training refuses tables made under another registry entry,
+        "checks_sha256": checks_digest(character, config),  # or under other acceptance settings
     }
     write_text_atomic(paths.report(name), json.dumps(report, indent=1) + "\n")
     return summary
@@ -362,13 +365,15 @@ def _prune_parts(paths: ProjectPaths, character: str, records: list[dict]) -> No
             path.unlink()
 
 
-def summary_from_report(paths: ProjectPaths, summary: IngestSummary) -> IngestSummary | None:
-    """Fill a summary from the last ingest's report, when nothing changed since (None if no report)."""
+def summary_from_report(paths: ProjectPaths, summary: IngestSummary, checks: str) -> IngestSummary | None:
+    """Fill a summary from the last ingest's report, when nothing changed since: None if there is no
+    report, or it was made under other ``checks`` than every shot's record now (the tables are then
+    rebuilt, so training accepts them again)."""
     try:
         report = json.loads(paths.report(summary.character).read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError):
         return None
-    if not paths.frames_table(summary.character).is_file():
+    if not paths.frames_table(summary.character).is_file() or report.get("checks_sha256") != checks:
         return None
     summary.accepted = report["accepted"]
     summary.dropped = report["dropped_controllers"]

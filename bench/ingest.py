@@ -113,7 +113,7 @@ def phases(root: Path) -> dict:
     t0 = time.perf_counter()
     for outcome in outcomes:
         store_outcome(paths, "mira", outcome, checks_digest(character, config))  # as extract_and_store does, per shot
-    rebuild_tables(paths, character, IngestSummary("mira"), {o.delivery.shot_id: o.rows for o in outcomes})
+    rebuild_tables(paths, character, config, IngestSummary("mira"), {o.delivery.shot_id: o.rows for o in outcomes})
     timing["write"] += time.perf_counter() - t0
     seconds = sum(timing.values())
     return {
@@ -138,7 +138,7 @@ def processes(root: Path) -> dict:
         shutil.rmtree(paths.tables, ignore_errors=True)
         started = time.perf_counter()
         outcomes = list(pool.map(extract_and_store, repeat(paths), deliveries, repeat(character), repeat(config)))
-        summary = rebuild_tables(paths, character, IngestSummary("mira"), {o.delivery.shot_id: o.rows for o in outcomes})
+        summary = rebuild_tables(paths, character, config, IngestSummary("mira"), {o.delivery.shot_id: o.rows for o in outcomes})
         seconds = time.perf_counter() - started
     return {"workers": workers, "controller_frames": summary.controller_frames, "seconds": seconds, "controller_frames_per_second": summary.controller_frames / seconds}
 

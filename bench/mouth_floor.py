@@ -177,9 +177,9 @@ def phone_oracle(shots: Path, character: Character, region: str, seeds: int) -> 
     settings = Settings.from_params(HERE.parent)
     with tempfile.TemporaryDirectory(prefix="a2r-bench-oracle-") as scratch:
         paths = ProjectPaths.at(scratch, shots)
-        name = character.character
-        outcomes = [extract_and_store(paths, delivery, character, IngestConfig()) for delivery in plan_ingest(paths, character, IngestConfig()).extract]
-        rebuild_tables(paths, character, IngestSummary(name), {o.delivery.shot_id: o.rows for o in outcomes if o.accepted})
+        name, config = character.character, IngestConfig()  # the scratch project has no params.yaml: defaults, as training reads them there
+        outcomes = [extract_and_store(paths, delivery, character, config) for delivery in plan_ingest(paths, character, config).extract]
+        rebuild_tables(paths, character, config, IngestSummary(name), {o.delivery.shot_id: o.rows for o in outcomes if o.accepted})
         data = load_region(paths, character, region, settings.features, settings.train.val_share, FeatureCache(Path(scratch) / "features"))
     phones = sorted({parse_phone(label)[0] for shot in data.train + data.val + data.test for _, _, label in shot.phones})
     features = data.features.model_copy(update={"n_mels": len(phones)})

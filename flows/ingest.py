@@ -27,7 +27,7 @@ from prefect.utilities.annotations import quote
 
 from a2r.config import IngestConfig, load_params, section
 from a2r.env import keep_freed_memory
-from a2r.extract import ShotOutcome
+from a2r.extract import ShotOutcome, checks_digest
 from a2r.ingest import (
     IngestSummary,
     ProjectPaths,
@@ -172,8 +172,8 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
         summary.extracted.sort()
         # Nothing new: keep the tables as they are (byte for byte) and report from the last run.
         # A plain call, not a task: a task run costs the Prefect server ~0.03 s of CPU more (measured).
-        if plan.extract or plan.removed or summary_from_report(paths, summary) is None:
-            rebuild_tables(paths, character, summary, fresh)
+        if plan.extract or plan.removed or summary_from_report(paths, summary, checks_digest(character, config)) is None:
+            rebuild_tables(paths, character, config, summary, fresh)
             logger.info("rebuilt the tables of %s: %d shots, %d controller-frames", name, len(summary.accepted), summary.controller_frames)
         summary.collect_quarantine(paths, plan)
         remember_hashes(paths, plan, extracted)

@@ -147,7 +147,7 @@ def test_rebuild_from_fresh_rows_writes_the_tables_of_the_parts(tmp_path: Path) 
     paths, character, outcomes = _three_stored_shots(tmp_path)
     written = {}
     for fresh in ({}, {o.delivery.shot_id: o.rows for o in outcomes[1:]}):
-        summary = rebuild_tables(paths, character, IngestSummary("toy"), fresh)
+        summary = rebuild_tables(paths, character, IngestConfig(), IngestSummary("toy"), fresh)
         tables = (paths.frames_table("toy"), paths.shots_table("toy"), paths.report("toy"))
         written[len(fresh)] = (summary, [p.read_bytes() for p in tables])
     assert written[0] == written[2]
@@ -156,7 +156,7 @@ def test_rebuild_from_fresh_rows_writes_the_tables_of_the_parts(tmp_path: Path) 
 def test_a_rebuild_that_fails_leaves_both_tables_as_they_were(tmp_path: Path) -> None:
     # The long table is written while the per-shot table is checked: a failed check must keep it out.
     paths, character, outcomes = _three_stored_shots(tmp_path)
-    rebuild_tables(paths, character, IngestSummary("toy"))
+    rebuild_tables(paths, character, IngestConfig(), IngestSummary("toy"))
     tables = (paths.frames_table("toy"), paths.shots_table("toy"), paths.report("toy"))
     before = [p.read_bytes() for p in tables]
     forget_shot(paths, "toy", outcomes[2].delivery.shot_id)  # so the long table would change
@@ -165,7 +165,7 @@ def test_a_rebuild_that_fails_leaves_both_tables_as_they_were(tmp_path: Path) ->
     assert spoilt != record.read_text()
     record.write_text(spoilt)
     with pytest.raises(RuntimeError, match=r"per-shot table of 'toy' fails validation: .*n_frames"):
-        rebuild_tables(paths, character, IngestSummary("toy"), {o.delivery.shot_id: o.rows for o in outcomes})
+        rebuild_tables(paths, character, IngestConfig(), IngestSummary("toy"), {o.delivery.shot_id: o.rows for o in outcomes})
     assert [p.read_bytes() for p in tables] == before
     assert not list(paths.tables.rglob("*.tmp"))
 
@@ -177,7 +177,7 @@ def test_the_rebuild_leaves_only_the_accepted_shots_parts_in_the_store(tmp_path:
     for path in stray:
         path.write_bytes(b"left over")
     before = sorted(p.name for p in store.iterdir() if p not in stray)
-    rebuild_tables(paths, character, IngestSummary("toy"))
+    rebuild_tables(paths, character, IngestConfig(), IngestSummary("toy"))
     assert sorted(p.name for p in store.iterdir()) == before and len(before) == 2 * len(outcomes)
 
 
@@ -201,7 +201,7 @@ def test_the_plan_hashes_only_the_shots_the_last_ingest_saw(tmp_path: Path) -> N
 def test_the_digest_and_the_dropped_controllers_are_those_of_the_whole_written_table(tmp_path: Path) -> None:
     # Worked out per shot on the extraction processes, they must equal what the whole table gives.
     paths, character, outcomes = _three_stored_shots(tmp_path)
-    summary = rebuild_tables(paths, character, IngestSummary("toy"), {o.delivery.shot_id: o.rows for o in outcomes})
+    summary = rebuild_tables(paths, character, IngestConfig(), IngestSummary("toy"), {o.delivery.shot_id: o.rows for o in outcomes})
     frames, shots = pd.read_parquet(paths.frames_table("toy")), pd.read_parquet(paths.shots_table("toy"))
     assert summary.table_digest == table_digest(pd.util.hash_pandas_object(frames, index=False).to_numpy(), frames.columns, shots)
     assert set(summary.dropped) == {"ear_ctl.wiggle", "lid_ctl.blink"}

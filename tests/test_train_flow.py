@@ -269,6 +269,42 @@ def test_tables_made_under_another_registry_entry_are_refused_until_ingested_aga
     region_tables(ProjectPaths.at(root), load_registry(root / "registry")["mira"], "mouth", 0.2)  # accepted now
 
 
+def test_tables_made_under_other_ingest_checks_are_refused_until_ingested_again(trainable_project, tmp_path):
+    from a2r.config import IngestConfig, load_params, section
+    from a2r.dataset import DataError, region_tables
+    from a2r.extract import checks_digest
+    from a2r.ingest import ProjectPaths
+    from a2r.rig import load_registry
+    from flows.ingest import run_ingest
+    from tests.training_project import write_params
+
+    root = copy_project(trainable_project, tmp_path / "show")
+    paths, rig = ProjectPaths.at(root), load_registry(root / "registry")["mira"]
+    report = json.loads(paths.report("mira").read_text())
+    train = [sys.executable, "-m", "a2r", "train", "mira", "--root", str(root)]
+    write_params(root, ingest={"silence_dbfs": "quiet"})
+    run = subprocess.run(train, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and "params.yaml: ingest.silence_dbfs: " in run.stderr and len(run.stderr.splitlines()) == 1, run.stderr
+    write_params(root, ingest={"silence_dbfs": -60.0})  # a silence threshold changed after the ingest
+    run = subprocess.run(train, capture_output=True, text=True, timeout=120)
+    expected = "the ingest checks (ingest.silence_dbfs, ingest.audio_slack_frames) changed since the last ingest; run `a2r ingest` first"
+    assert run.returncode == 2 and f"{root / 'params.yaml'}: {expected}" in run.stderr and len(run.stderr.splitlines()) == 1, run.stderr
+    [summary] = run_ingest(root, "mira", record_versions=False)
+    assert sorted(summary.rechecked) == sorted(report["accepted"]) and not summary.quarantined
+    region_tables(paths, rig, "mouth", 0.2)  # accepted now
+
+    # Tables from before the report kept its checks: an ingest that finds no shot to extract rebuilds them.
+    stale = json.loads(paths.report("mira").read_text())
+    del stale["checks_sha256"]
+    paths.report("mira").write_text(json.dumps(stale))
+    with pytest.raises(DataError, match="the ingest checks .* changed since the last ingest"):
+        region_tables(paths, rig, "mouth", 0.2)
+    [summary] = run_ingest(root, "mira", record_versions=False)
+    checks = checks_digest(rig, section(load_params(root / "params.yaml"), "ingest", IngestConfig))
+    assert not summary.extracted and json.loads(paths.report("mira").read_text()) == stale | {"checks_sha256": checks}
+    region_tables(paths, rig, "mouth", 0.2)
+
+
 def test_one_process_at_a_time_trains_a_region(trainable_project, tmp_path):
     from a2r.experiment import TrainingBusy, training_lock
     from flows.train import train_region
