@@ -262,11 +262,11 @@ class ShotRows:
         width, n = len(controllers), len(frames)
         codes = {"shot": np.zeros(n * width, dtype=np.int32), "controller": np.tile(np.arange(width, dtype=np.int32), n)}
         names = {"shot": [shot_id], "controller": list(controllers)}
-        numbers = {
+        numbers = {  # (controllers, frames) arrays -> frame-major rows
             "frame": np.repeat(np.asarray(frames, dtype=np.int64), width),
             "value": value.T.ravel(),
             "is_key": is_key.T.ravel(),
-            "in_slope": in_slope.T.ravel(),  # (controllers, frames) -> frame-major rows
+            "in_slope": in_slope.T.ravel(),
             "out_slope": out_slope.T.ravel(),
         }
         arrays = {
