@@ -131,11 +131,6 @@ def shot_rows(clip: Clip, character: Character, shot_id: str, start: int, end: i
     return ShotRows.frame_major(shot_id, frames, names, values, is_key, in_slope, out_slope)
 
 
-def controller_frames(clip: Clip, character: Character, shot_id: str, start: int, end: int) -> pd.DataFrame:
-    """The long table of one shot as a pandas frame, in the table's (shot, frame, controller) order."""
-    return shot_rows(clip, character, shot_id, start, end).frames
-
-
 def extract_shot(delivery: Delivery, character: Character, config: IngestConfig) -> ShotOutcome:
     """Hash, parse, evaluate and check one shot; every problem found is reported, not just the first."""
     problems = list(delivery.problems)

@@ -47,7 +47,7 @@ from a2r.demo.animator import animate
 from a2r.demo.show import generate_show
 from a2r.evaluation import rmse
 from a2r.experiment import Settings
-from a2r.extract import controller_frames, face_controllers, frame_range
+from a2r.extract import face_controllers, frame_range, shot_rows
 from a2r.formats import read_curves
 from a2r.ingest import IngestSummary, ProjectPaths, extract_and_store, plan_ingest, rebuild_tables, unkeyed_controllers
 from a2r.nets.audionet import AudioNet
@@ -78,14 +78,14 @@ class Line:
     stats: pd.DataFrame  # per controller, as ingest keeps them to drop unkeyed controllers
 
 
-def face_rows(clip: Clip, character: Character, start: int, end: int) -> pd.DataFrame:
+def face_rows(clip: Clip, character: Character, start: int, end: int) -> ShotRows:
     """The long table's rows of a line, as ingest evaluates them (frame-major, every face controller)."""
-    return controller_frames(clip, character, "line", start, end)
+    return shot_rows(clip, character, "line", start, end)
 
 
-def face_values(rows: pd.DataFrame, n_frames: int) -> np.ndarray:
+def face_values(rows: ShotRows, n_frames: int) -> np.ndarray:
     """(T, every face controller) values of a line's rows."""
-    return rows["value"].to_numpy().reshape(n_frames, -1)
+    return rows.table.column("value").to_numpy().reshape(n_frames, -1)
 
 
 def read_line(folder: Path, character: Character) -> Line:
@@ -95,7 +95,7 @@ def read_line(folder: Path, character: Character) -> Line:
     clip = read_curves(curves)
     start, end = frame_range(clip, spec)
     rows = face_rows(clip, character, start, end)
-    return Line(folder.name, spec, read_phones(folder / "phones.json"), start, end - start + 1, face_values(rows, end - start + 1), ShotRows.of(rows).stats)
+    return Line(folder.name, spec, read_phones(folder / "phones.json"), start, end - start + 1, face_values(rows, end - start + 1), rows.stats)
 
 
 def take(line: Line, character: Character, phones: list[tuple[float, float, str]], rng: np.random.Generator) -> np.ndarray:

@@ -442,11 +442,11 @@ def test_clip_round_trips_through_the_curve_formats(character: Character, tmp_pa
 
 
 def test_clip_extracts_into_a_valid_table_with_never_keyed_at_rest(character: Character) -> None:
-    from a2r.extract import controller_frames
+    from a2r.extract import shot_rows
     from a2r.tables import ControllerFrames, validation_problems
 
     clip, n = _shot(character, MAMA_PETER, {"angry": 1.0})
-    table = controller_frames(clip, character, "shot_001", 1001, 1001 + n - 1)
+    table = shot_rows(clip, character, "shot_001", 1001, 1001 + n - 1).frames
     assert validation_problems(table, ControllerFrames) == []
     for name in NEVER_KEYED[character.character]:
         rows = table[table["controller"] == name]
