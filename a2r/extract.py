@@ -136,14 +136,16 @@ def extract_shot(delivery: Delivery, character: Character, config: IngestConfig)
     problems = list(delivery.problems)
     if problems:
         return ShotOutcome(delivery.hashed(), problems=tuple(problems))
+    notes: list[str] = []
     spec, weights = _spec(delivery, character, problems)
+    if weights is not None and isinstance(spec.emotion, dict) and not math.isclose(total := math.fsum(spec.emotion.values()), 1.0):
+        notes.append(f"emotion weights sum to {total:g}: scaled to sum to 1")
     clip = _clip(delivery, problems)
     if clip is not None:
         _check_rig(clip, spec, character, delivery.curves.name, problems)
     if delivery.phones is not None:  # evaluation's: a file it could not read would fail a training
         problems.extend(check_phones(delivery.phones)[1])
 
-    notes: list[str] = []
     audio = None
     try:
         audio = load_audio(delivery.audio, sample_rate=None)  # checked, not kept: the features resample it

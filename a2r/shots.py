@@ -429,8 +429,11 @@ def _delivery(root: Path, character: str, folder: Path, parts: tuple[str, ...]) 
 def _missing_message(what: str, candidates: Sequence[str], names: list[str]) -> str:
     expected = candidates[0] if len(candidates) == 1 else f"one of {', '.join(candidates)}"
     message = f"missing {what} file: expected {expected}"
+    # A wrangler's other spelling: the expected stem (audio.mp3, shot.yml) or an expected format
+    # under another name (sh010.wav, take2.anim).
     stems = {n.split(".", 1)[0].lower() for n in candidates}
-    near = [n for n in names if n.split(".", 1)[0].lower() in stems and n not in SHOT_FILE_NAMES]
+    suffixes = {Path(n).suffix.lower() for n in candidates}
+    near = [n for n in names if n not in SHOT_FILE_NAMES and (n.split(".", 1)[0].lower() in stems or Path(n).suffix.lower() in suffixes)]
     if near:
         message += f" (found {', '.join(near)})"
     return message

@@ -183,6 +183,14 @@ def test_stereo_at_an_odd_rate_is_accepted_and_converted(tmp_path, prefect_harne
     assert mel.shape == (config.n_mels, round(2.5 * config.rate(row.fps) / config.hop(row.fps)) + 1)
 
 
+def test_emotion_weights_not_summing_to_one_are_scaled_and_noted(tmp_path, prefect_harness):
+    root, _, ingest = ingest_with_one_bad(tmp_path, "mixed", emotion={"happy": 0.5, "sad": 0.2})
+    [summary] = ingest(root=str(root), record_versions=False)
+    assert summary.accepted == ["good1", "good2", "mixed"] and summary.notes == {"mixed": ["emotion weights sum to 0.7: scaled to sum to 1"]}
+    row = pd.read_parquet(ProjectPaths.at(root).shots_table("toy")).set_index("shot").loc["mixed"]
+    assert (row.emotion_neutral, row.emotion_happy, row.emotion_sad) == pytest.approx((0.0, 5 / 7, 2 / 7))
+
+
 def test_fps_mismatch_is_quarantined(tmp_path, prefect_harness):
     root, folder, ingest = ingest_with_one_bad(tmp_path, "at30", fps=30.0)
     [summary] = ingest(root=str(root), record_versions=False)

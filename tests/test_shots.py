@@ -134,6 +134,13 @@ def test_missing_messages_name_the_file(tmp_path):
     assert "expected shot.yaml" in messages["shot.yaml"] and "found shot.yml" in messages["shot.yaml"]
 
 
+def test_missing_messages_name_files_of_the_expected_format(tmp_path):
+    _shot(tmp_path, "sh010", _without("audio.wav", "curves.anim", add={"sh010.WAV": b"RIFF", "take2.anim": b"", "notes.txt": b""}))
+    messages = {p.file: p.message for p in _only(tmp_path).problems}
+    assert messages["audio.wav"].endswith("(found sh010.WAV)")
+    assert messages["curves.anim"].endswith("(found take2.anim)")
+
+
 def test_two_audio_files_are_both_hashed(tmp_path):
     folder = _shot(tmp_path, "sh010", _without(add={"audio.flac": b"fLaC"}))
     before = _only(tmp_path).content_sha256
