@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 from contextlib import chdir
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from a2r.atomic import exclusive
@@ -16,18 +17,26 @@ class VersioningBusy(RuntimeError):
     """Another process held DVC's lock for longer than the timeout; the tables are written, their versions not."""
 
 
-def record_ingest(root: Path, shots: Path, timeout_s: float = 600.0) -> list[str]:
-    """``dvc add`` the deliveries and ``dvc commit`` the ingest stage; returns what was done or skipped."""
+@dataclass
+class Recorded:
+    """What recording an ingest did (``done``), and why some data is left unversioned (``unversioned``)."""
+
+    done: list[str] = field(default_factory=list)
+    unversioned: list[str] = field(default_factory=list)
+
+
+def record_ingest(root: Path, shots: Path, timeout_s: float = 600.0) -> Recorded:
+    """``dvc add`` the deliveries and ``dvc commit`` the ingest stage."""
     if os.environ.get("DVC_STAGE"):
-        return ["inside `dvc repro`: DVC records the stage itself"]
+        return Recorded(done=["inside `dvc repro`: DVC records the stage itself"])
     from dvc.exceptions import NotDvcRepoError
     from dvc.repo import Repo
 
     try:
         repo = Repo(str(root))
     except NotDvcRepoError:
-        return [f"{root} is not a DVC repository: nothing versioned"]
-    done = []
+        return Recorded(unversioned=[f"{root} is not a DVC repository: the deliveries and tables are not versioned (`dvc init` makes it one)"])
+    recorded = Recorded()
     lock = root / ".a2r" / "locks" / "dvc.lock"
     message = (
         f"the tables are written but their data versions are not: another process still holds {lock} after {timeout_s:g} s; "
@@ -38,10 +47,10 @@ def record_ingest(root: Path, shots: Path, timeout_s: float = 600.0) -> list[str
     with exclusive(lock, timeout_s, lambda: VersioningBusy(message)), chdir(root), repo:
         if shots.is_relative_to(root) and shots.is_dir():
             repo.add([shots.relative_to(root).as_posix()])
-            done.append(f"dvc add {shots.relative_to(root).as_posix()}")
+            recorded.done.append(f"dvc add {shots.relative_to(root).as_posix()}")
         else:
-            done.append(f"{shots} is outside the repository: deliveries not versioned")
+            recorded.unversioned.append(f"{shots} is outside the repository {root}: the deliveries are not versioned")
         if any(stage.name == INGEST_STAGE for stage in repo.index.stages):
             repo.commit(INGEST_STAGE, force=True)
-            done.append(f"dvc commit {INGEST_STAGE}")
-    return done
+            recorded.done.append(f"dvc commit {INGEST_STAGE}")
+    return recorded

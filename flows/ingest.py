@@ -222,8 +222,11 @@ def ingest(root: str = ".", character: str | None = None, shots: str | None = No
     names = [character] if character else delivered_characters(paths, registry)
     summaries = [ingest_character(paths, registry[n], config, rehash) for n in names]
     if record_versions:  # in the flow, not a task: a task that fails logs an error line of its own besides the flow's
-        for line in record_ingest(paths.root, paths.shots, config.lock_timeout_s):
+        recorded = record_ingest(paths.root, paths.shots, config.lock_timeout_s)
+        for line in recorded.done:
             get_run_logger().info(line)
+        for line in recorded.unversioned:  # on the console too: the user asked for versions
+            get_run_logger().warning(line)
     for summary in summaries:
         if summary.changed:
             emit_event(

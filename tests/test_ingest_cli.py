@@ -42,8 +42,9 @@ def summary_figures(stdout: str) -> dict[str, list[str]]:
 def test_exit_codes_and_summary(tmp_path):
     root = write_project(tmp_path / "show")
     write_shot(root, "sh010", seed=1)
-    ok = a2r(root, "--no-dvc")
+    ok = a2r(root)
     assert ok.returncode == 0, ok.stderr
+    assert f"{root} is not a DVC repository: the deliveries and tables are not versioned" in ok.stderr  # asked for, so said
     assert "toy" in ok.stdout and "ear_ctl.wiggle" in ok.stdout
 
     bad = write_shot(root, "sh020", seed=2)
