@@ -298,7 +298,7 @@ def _shown(paths: ProjectPaths, path: Path) -> Path:
 def summary_json(summary: IngestSummary, paths: ProjectPaths) -> dict:
     """One character's ingest summary for scripts, with each quarantined shot's report file."""
     reports = {shot_id: _shown(paths, paths.quarantine_report(summary.character, shot_id)).as_posix() for shot_id in summary.quarantined}
-    return {**dataclasses.asdict(summary), "changed": summary.changed, "quarantine_reports": reports}
+    return {**dataclasses.asdict(summary), "quarantine_reports": reports}
 
 
 def plan_json(plan: IngestPlan) -> dict:

@@ -16,7 +16,7 @@ flow (extraction of shots in parallel, the rest after). Layout under the project
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field, replace
@@ -62,9 +62,13 @@ class ProjectPaths:
             quarantine=root / "data" / "quarantine",
         )
 
+    def store(self, character: str) -> Path:
+        """Ingest's store of a character's accepted shots: each one's rows (its part) and record."""
+        return self.tables / character / "shots"
+
     def part(self, character: str, shot_id: str) -> Path:
         """The stored rows of one accepted shot (``.arrow``; its record is the ``.json`` beside)."""
-        return self.tables / character / "shots" / f"{report_name(shot_id)}.arrow"
+        return self.store(character) / f"{report_name(shot_id)}.arrow"
 
     def quarantine_report(self, character: str, shot_id: str) -> Path:
         return self.quarantine / character / f"{report_name(shot_id)}.json"
@@ -135,7 +139,7 @@ def plan_ingest(paths: ProjectPaths, rig: Character, config: IngestConfig, rehas
     them out.
     """
     character, checks = rig.character, checks_digest(rig, config)
-    folders = {"accepted": paths.tables / character / "shots", "quarantined": paths.quarantine / character}
+    folders = {"accepted": paths.store(character), "quarantined": paths.quarantine / character}
     records = {kind: [_stored(p) for p in folder.glob("*.json")] for kind, folder in folders.items()}
     # A shot checked against another rig or other settings has no hash to match: it is extracted again.
     accepted, quarantined = ({shot: content if made == checks else None for shot, content, made in records[kind]} for kind in folders)
@@ -267,6 +271,7 @@ class IngestSummary:
     frames: int = 0
     controller_frames: int = 0
     table_digest: str | None = None
+    changed: list[str] = field(default_factory=list)  # set by compare(): what a retraining needs to know of
 
     def add(self, outcome: ShotOutcome) -> None:
         """Count one extracted shot (and keep its notes)."""
@@ -280,10 +285,13 @@ class IngestSummary:
         for shot_id in rejected:
             self.quarantined[shot_id] = quarantine_lines(paths, self.character, shot_id)
 
-    @property
-    def changed(self) -> list[str]:
-        """Accepted shots whose content is new to the tables, plus removed ones."""
-        return sorted(set(self.extracted) & set(self.accepted)) + self.removed
+    def compare(self, last_accepted: Sequence[str]) -> None:
+        """Set ``changed``: the shots whose rows in the tables are new, different or gone since the
+        last tables (of ``last_accepted`` shots): accepted shots extracted now, shots that entered
+        them (stored by an ingest stopped before its rebuild), shots that left them (quarantined
+        now, or no longer delivered)."""
+        now = set(self.accepted)
+        self.changed = sorted((set(self.extracted) & now) | (now ^ set(last_accepted)))
 
 
 def rebuild_tables(
@@ -294,7 +302,7 @@ def rebuild_tables(
     ``fresh`` holds the rows of shots this run stored, by shot id: used as they are, not read back.
     """
     name = character.character
-    records = sorted((json.loads(p.read_text(encoding="utf-8")) for p in (paths.tables / name / "shots").glob("*.json")), key=lambda r: r["shot"])
+    records = sorted((json.loads(p.read_text(encoding="utf-8")) for p in paths.store(name).glob("*.json")), key=lambda r: r["shot"])
     summary.accepted = [r["shot"] for r in records]
     fresh = fresh or {}
     parts = [fresh[r["shot"]] if r["shot"] in fresh else read_part(paths.part(name, r["shot"])) for r in records]
@@ -322,7 +330,7 @@ def rebuild_tables(
     report = {
         "character": name,
         "accepted": summary.accepted,
-        "quarantined": sorted(p.stem for p in (paths.quarantine / name).glob("*.json")),
+        "quarantined": _report_names(paths.quarantine / name),
         "dropped_controllers": summary.dropped,
         "controllers": sorted({c for p in parts for c in p.stats.index} - set(summary.dropped)),
         "frames": summary.frames,
@@ -360,20 +368,24 @@ def _prune_parts(paths: ProjectPaths, character: str, records: list[dict]) -> No
     for record in records:
         part = paths.part(character, record["shot"])
         kept |= {part.name, part.with_suffix(".json").name}
-    for path in (paths.tables / character / "shots").glob("*"):
+    for path in paths.store(character).glob("*"):
         if path.name not in kept and path.is_file():
             path.unlink()
 
 
 def summary_from_report(paths: ProjectPaths, summary: IngestSummary, checks: str) -> IngestSummary | None:
-    """Fill a summary from the last ingest's report, when nothing changed since: None if there is no
-    report, or it was made under other ``checks`` than every shot's record now (the tables are then
-    rebuilt, so training accepts them again)."""
-    try:
-        report = json.loads(paths.report(summary.character).read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError):
+    """Fill a summary from the last ingest's report, when nothing changed since: None (the tables
+    are then rebuilt) if there is no report, or it was made under other ``checks`` than every
+    shot's record now (so training accepts the tables again), or its shots are not the store's.
+
+    An ingest stopped after storing some shots and before rebuilding (killed, Ctrl-C, the machine
+    down) leaves the store ahead of the tables: the next one finds those shots unchanged.
+    """
+    name = summary.character
+    report = last_report(paths, name)
+    if report is None or not paths.frames_table(name).is_file() or report.get("checks_sha256") != checks:
         return None
-    if not paths.frames_table(summary.character).is_file() or report.get("checks_sha256") != checks:
+    if sorted(map(report_name, report["accepted"])) != _report_names(paths.store(name)) or report["quarantined"] != _report_names(paths.quarantine / name):
         return None
     summary.accepted = report["accepted"]
     summary.dropped = report["dropped_controllers"]
@@ -381,6 +393,19 @@ def summary_from_report(paths: ProjectPaths, summary: IngestSummary, checks: str
     summary.controller_frames = report["controller_frames"]
     summary.table_digest = report["table_digest"]
     return summary
+
+
+def last_report(paths: ProjectPaths, character: str) -> dict | None:
+    """The report the character's last rebuild wrote (None when there is none, or it is unreadable)."""
+    try:
+        return json.loads(paths.report(character).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def _report_names(folder: Path) -> list[str]:
+    """The shots with a report (``.json``) in ``folder``, by file name, sorted."""
+    return sorted(p.stem for p in folder.glob("*.json"))
 
 
 def _empty_frames() -> pyarrow.Table:

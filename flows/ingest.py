@@ -35,6 +35,7 @@ from a2r.ingest import (
     delivered_characters,
     extract_and_store,
     forget_shot,
+    last_report,
     plan_ingest,
     rebuild_tables,
     remember_hashes,
@@ -148,6 +149,7 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
     name = character.character
     logger = get_run_logger()
     with character_lock(paths, name, config.lock_timeout_s):
+        last = last_report(paths, name)
         plan = plan_ingest(paths, character, config, rehash)
         summary = IngestSummary(name, skipped=[d.shot_id for d in plan.unchanged + plan.unchanged_quarantined], removed=plan.removed, rechecked=sorted(plan.rechecked))
         # One shot is quicker done here than shipped to a worker process and back.
@@ -176,6 +178,7 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
             rebuild_tables(paths, character, config, summary, fresh)
             logger.info("rebuilt the tables of %s: %d shots, %d controller-frames", name, len(summary.accepted), summary.controller_frames)
         summary.collect_quarantine(paths, plan)
+        summary.compare(last["accepted"] if last else [])
         remember_hashes(paths, plan, extracted)
     return summary
 

@@ -18,7 +18,7 @@ import yaml
 
 from a2r.config import IngestConfig
 from a2r.formats import read_curves
-from a2r.ingest import ProjectPaths, plan_ingest, store_crash
+from a2r.ingest import ProjectPaths, extract_and_store, plan_ingest, store_crash
 from a2r.rig import load_character
 from tests.deliveries import KEYED, TOY_RIG, dvc_project, dvc_status, edit_keeping_stats, extract_or_die, run, settle, write_project, write_shot
 
@@ -100,6 +100,30 @@ def test_the_flow_skips_shots_whose_files_look_unchanged_unless_asked_to_rehash(
     assert trusted.extracted == [] and sorted(trusted.skipped) == ["sh010", "sh020", "sh030"]
     [reread] = ingest(root=str(project), record_versions=False, rehash=True)
     assert reread.extracted == ["sh010"] and reread.changed == ["sh010"]
+
+
+def test_an_ingest_stopped_before_its_rebuild_is_completed_by_the_next(project, prefect_harness):
+    from flows.ingest import ingest
+
+    paths = ProjectPaths.at(project)
+    character, config = load_character(paths.registry / "toy.yaml"), IngestConfig()
+    ingest(root=str(project), record_versions=False)
+    # An ingest killed after storing its shots, before rebuilding: a new shot in, a broken one out.
+    write_shot(project, "sh040", seed=4)
+    (paths.shots / "toy" / "sh010" / "shot.yaml").write_text("emotion: smug\n")
+    for delivery in plan_ingest(paths, character, config).extract:
+        extract_and_store(paths, delivery, character, config)
+
+    [summary] = ingest(root=str(project), record_versions=False)
+    assert summary.extracted == [] and sorted(summary.skipped) == ["sh010", "sh020", "sh030", "sh040"]
+    assert summary.accepted == ["sh020", "sh030", "sh040"] and list(summary.quarantined) == ["sh010"]
+    assert pd.read_parquet(paths.shots_table("toy"))["shot"].tolist() == summary.accepted
+    assert sorted(pd.read_parquet(paths.frames_table("toy"))["shot"].unique()) == summary.accepted
+    assert summary.changed == ["sh010", "sh040"], "the tables changed: a retraining must hear of both"
+
+    (paths.shots / "toy" / "sh020" / "shot.yaml").write_text("emotion: smug\n")  # a shot leaving in a run of its own
+    [broken] = ingest(root=str(project), record_versions=False)
+    assert broken.extracted == ["sh020"] and broken.accepted == ["sh030", "sh040"] and broken.changed == ["sh020"]
 
 
 def test_ingest_emits_an_event_for_the_changed_character(project, prefect_harness):
