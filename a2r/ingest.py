@@ -16,7 +16,7 @@ flow (extraction of shots in parallel, the rest after). Layout under the project
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field, replace
@@ -285,13 +285,13 @@ class IngestSummary:
         for shot_id in rejected:
             self.quarantined[shot_id] = quarantine_lines(paths, self.character, shot_id)
 
-    def compare(self, last_accepted: Sequence[str]) -> None:
-        """Set ``changed``: the shots whose rows in the tables are new, different or gone since the
-        last tables (of ``last_accepted`` shots): accepted shots extracted now, shots that entered
-        them (stored by an ingest stopped before its rebuild), shots that left them (quarantined
-        now, or no longer delivered)."""
-        now = set(self.accepted)
-        self.changed = sorted((set(self.extracted) & now) | (now ^ set(last_accepted)))
+    def compare(self, last: Mapping[str, str], now: Mapping[str, str]) -> None:
+        """Set ``changed`` from the shots of the last tables and of the new ones (``tables_content``):
+        the shots whose rows are new, different or gone. Those are accepted shots extracted now,
+        shots quarantined now or no longer delivered, and shots an ingest stopped before its
+        rebuild stored (delivered anew, or again)."""
+        differ = {shot for shot in last.keys() | now.keys() if last.get(shot) != now.get(shot)}
+        self.changed = sorted(differ | (set(self.extracted) & set(self.accepted)))
 
 
 def rebuild_tables(
@@ -330,6 +330,7 @@ def rebuild_tables(
     report = {
         "character": name,
         "accepted": summary.accepted,
+        "accepted_content_sha256": {r["shot"]: r["content_sha256"] for r in records},  # what the tables were made of
         "quarantined": _report_names(paths.quarantine / name),
         "dropped_controllers": summary.dropped,
         "controllers": sorted({c for p in parts for c in p.stats.index} - set(summary.dropped)),
@@ -373,19 +374,22 @@ def _prune_parts(paths: ProjectPaths, character: str, records: list[dict]) -> No
             path.unlink()
 
 
-def summary_from_report(paths: ProjectPaths, summary: IngestSummary, checks: str) -> IngestSummary | None:
-    """Fill a summary from the last ingest's report, when nothing changed since: None (the tables
-    are then rebuilt) if there is no report, or it was made under other ``checks`` than every
-    shot's record now (so training accepts the tables again), or its shots are not the store's.
+def summary_from_report(paths: ProjectPaths, summary: IngestSummary, checks: str, plan: IngestPlan) -> IngestSummary | None:
+    """Fill a summary from the last ingest's report, when ``plan`` has nothing to extract or remove:
+    None (the tables are then rebuilt) if there is no report, or it was made under other ``checks``
+    than every shot's record now (so training accepts the tables again), or from other shots than
+    the store now holds.
 
     An ingest stopped after storing some shots and before rebuilding (killed, Ctrl-C, the machine
-    down) leaves the store ahead of the tables: the next one finds those shots unchanged.
+    down) leaves the store ahead of the tables, and the next one finds those shots unchanged.
     """
     name = summary.character
     report = last_report(paths, name)
     if report is None or not paths.frames_table(name).is_file() or report.get("checks_sha256") != checks:
         return None
-    if sorted(map(report_name, report["accepted"])) != _report_names(paths.store(name)) or report["quarantined"] != _report_names(paths.quarantine / name):
+    # With nothing to extract or remove, the store holds exactly the unchanged shots.
+    stored = {d.shot_id: d.content_sha256 for d in plan.unchanged}
+    if report.get("accepted_content_sha256") != stored or report.get("quarantined") != _report_names(paths.quarantine / name):
         return None
     summary.accepted = report["accepted"]
     summary.dropped = report["dropped_controllers"]
@@ -393,6 +397,13 @@ def summary_from_report(paths: ProjectPaths, summary: IngestSummary, checks: str
     summary.controller_frames = report["controller_frames"]
     summary.table_digest = report["table_digest"]
     return summary
+
+
+def tables_content(paths: ProjectPaths, character: str) -> dict[str, str]:
+    """Each shot in the character's tables, with the content hash its rows were made from (none
+    without a report, or from a report older than that record)."""
+    report = last_report(paths, character)
+    return report.get("accepted_content_sha256", {}) if report else {}
 
 
 def last_report(paths: ProjectPaths, character: str) -> dict | None:

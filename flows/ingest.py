@@ -35,12 +35,12 @@ from a2r.ingest import (
     delivered_characters,
     extract_and_store,
     forget_shot,
-    last_report,
     plan_ingest,
     rebuild_tables,
     remember_hashes,
     store_crash,
     summary_from_report,
+    tables_content,
 )
 from a2r.progress import progress_bar
 from a2r.rig import Character, load_registry
@@ -149,7 +149,7 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
     name = character.character
     logger = get_run_logger()
     with character_lock(paths, name, config.lock_timeout_s):
-        last = last_report(paths, name)
+        last = tables_content(paths, name)
         plan = plan_ingest(paths, character, config, rehash)
         summary = IngestSummary(name, skipped=[d.shot_id for d in plan.unchanged + plan.unchanged_quarantined], removed=plan.removed, rechecked=sorted(plan.rechecked))
         # One shot is quicker done here than shipped to a worker process and back.
@@ -174,11 +174,11 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
         summary.extracted.sort()
         # Nothing new: keep the tables as they are (byte for byte) and report from the last run.
         # A plain call, not a task: a task run costs the Prefect server ~0.03 s of CPU more (measured).
-        if plan.extract or plan.removed or summary_from_report(paths, summary, checks_digest(character, config)) is None:
+        if plan.extract or plan.removed or summary_from_report(paths, summary, checks_digest(character, config), plan) is None:
             rebuild_tables(paths, character, config, summary, fresh)
             logger.info("rebuilt the tables of %s: %d shots, %d controller-frames", name, len(summary.accepted), summary.controller_frames)
         summary.collect_quarantine(paths, plan)
-        summary.compare(last["accepted"] if last else [])
+        summary.compare(last, tables_content(paths, name))
         remember_hashes(paths, plan, extracted)
     return summary
 

@@ -107,19 +107,28 @@ def test_an_ingest_stopped_before_its_rebuild_is_completed_by_the_next(project, 
 
     paths = ProjectPaths.at(project)
     character, config = load_character(paths.registry / "toy.yaml"), IngestConfig()
-    ingest(root=str(project), record_versions=False)
-    # An ingest killed after storing its shots, before rebuilding: a new shot in, a broken one out.
-    write_shot(project, "sh040", seed=4)
-    (paths.shots / "toy" / "sh010" / "shot.yaml").write_text("emotion: smug\n")
-    for delivery in plan_ingest(paths, character, config).extract:
-        extract_and_store(paths, delivery, character, config)
 
+    def stopped_ingest() -> None:  # killed after storing its shots, before rebuilding
+        for delivery in plan_ingest(paths, character, config).extract:
+            extract_and_store(paths, delivery, character, config)
+
+    ingest(root=str(project), record_versions=False)
+    write_shot(project, "sh020", n_frames=60, seed=8, fmt="ma")  # delivered again, longer
+    stopped_ingest()
+    [summary] = ingest(root=str(project), record_versions=False)
+    assert summary.extracted == [] and summary.accepted == ["sh010", "sh020", "sh030"]
+    assert pd.read_parquet(paths.shots_table("toy")).set_index("shot").loc["sh020", "n_frames"] == 60
+    assert summary.changed == ["sh020"], "the tables changed: a retraining must hear of it"
+
+    write_shot(project, "sh040", seed=4)  # a new shot in, a broken one out
+    (paths.shots / "toy" / "sh010" / "shot.yaml").write_text("emotion: smug\n")
+    stopped_ingest()
     [summary] = ingest(root=str(project), record_versions=False)
     assert summary.extracted == [] and sorted(summary.skipped) == ["sh010", "sh020", "sh030", "sh040"]
     assert summary.accepted == ["sh020", "sh030", "sh040"] and list(summary.quarantined) == ["sh010"]
     assert pd.read_parquet(paths.shots_table("toy"))["shot"].tolist() == summary.accepted
     assert sorted(pd.read_parquet(paths.frames_table("toy"))["shot"].unique()) == summary.accepted
-    assert summary.changed == ["sh010", "sh040"], "the tables changed: a retraining must hear of both"
+    assert summary.changed == ["sh010", "sh040"]
 
     (paths.shots / "toy" / "sh020" / "shot.yaml").write_text("emotion: smug\n")  # a shot leaving in a run of its own
     [broken] = ingest(root=str(project), record_versions=False)
