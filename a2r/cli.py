@@ -20,6 +20,7 @@ from rich.table import Table
 from a2r.curves import Clip
 from a2r.formats import ParseError, read_curves, write_curves
 from a2r.keyreduce import reduce_clip
+from a2r.problems import clipped
 
 if TYPE_CHECKING:  # the CLI imports the pipeline only in the commands that run it
     from a2r.ingest import IngestPlan, IngestSummary, ProjectPaths
@@ -234,7 +235,7 @@ def ingest(
             _line(_rechecked("checked again", s.character, s.rechecked))
         for shot_id, lines in s.quarantined.items():
             console.print(f"[bold red]quarantined[/] {s.character}/{shot_id} -> {_shown(paths, paths.quarantine_report(s.character, shot_id))}", soft_wrap=True)
-            for line in lines:
+            for line in clipped(lines):
                 _line(f"  {line}")
         for controller, why in s.dropped.items():
             _line(f"dropped {s.character} {controller}: {why}")

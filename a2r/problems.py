@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+
+MOST_SHOWN = 10  # problem lines of one shot printed or logged; its quarantine report keeps them all
 
 
 @dataclass(frozen=True, slots=True)
@@ -28,3 +31,11 @@ class Problem:
 
     def to_json(self) -> dict:
         return {k: v for k, v in asdict(self).items() if v is not None}
+
+
+def clipped(lines: Sequence[str], most: int = MOST_SHOWN) -> list[str]:
+    """The first ``most`` of a shot's problem lines, then one counting the others: curves from the
+    wrong rig fail every controller of every shot, and the console should stay readable."""
+    if len(lines) <= most:
+        return list(lines)
+    return [*lines[:most], f"... and {len(lines) - most} more (the quarantine report has them all)"]

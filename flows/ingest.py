@@ -42,6 +42,7 @@ from a2r.ingest import (
     summary_from_report,
     tables_content,
 )
+from a2r.problems import clipped
 from a2r.progress import progress_bar
 from a2r.rig import Character, load_registry
 from a2r.shots import Delivery
@@ -168,7 +169,7 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
                     if outcome.accepted:
                         fresh[outcome.delivery.shot_id] = outcome.rows
                     else:
-                        logger.warning("quarantined %s: %s", outcome.delivery.shot_id, "; ".join(map(str, outcome.problems)))
+                        logger.warning("quarantined %s: %s", outcome.delivery.shot_id, "; ".join(clipped([str(p) for p in outcome.problems])))
         for shot_id in plan.removed:
             forget_shot(paths, name, shot_id)
         summary.extracted.sort()
