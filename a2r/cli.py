@@ -189,7 +189,7 @@ def ingest(
     """
     from a2r.config import ConfigError, IngestConfig, load_params, section
     from a2r.env import use_embedded_defaults
-    from a2r.ingest import IngestBusy, ProjectPaths, delivered_characters, plan_ingest, unregistered_folders
+    from a2r.ingest import IngestBusy, ProjectPaths, delivered_characters, plan_ingest, tables_current, unregistered_folders
     from a2r.rig import RegistryError, load_registry
     from a2r.versioning import VersioningBusy
 
@@ -214,10 +214,11 @@ def ingest(
 
     if dry_run:
         plans = [plan_ingest(paths, registry[n], config, rehash) for n in names]
+        documents = [plan_json(p, tables_current(paths, registry[p.character], config, p) is None) for p in plans]
         if as_json:
-            typer.echo(json.dumps({"dry_run": True, "characters": [plan_json(p) for p in plans]}, indent=1))
+            typer.echo(json.dumps({"dry_run": True, "characters": documents}, indent=1))
         else:
-            print_plans(plans)
+            print_plans(documents)
         return
 
     use_embedded_defaults(paths.root)
@@ -302,13 +303,17 @@ def summary_json(summary: IngestSummary, paths: ProjectPaths) -> dict:
     return {**dataclasses.asdict(summary), "quarantine_reports": reports}
 
 
-def plan_json(plan: IngestPlan) -> dict:
-    """One character's dry run: the shots of each row of its table by name, and the problems its
-    deliveries' layout already shows (the ingest will quarantine those)."""
+def plan_json(plan: IngestPlan, rebuild_tables: bool) -> dict:
+    """One character's dry run: the shots of each row of its table by name, the problems its
+    deliveries' layout already shows (the ingest will quarantine those), and whether the ingest
+    rebuilds the tables."""
     deliveries = {"new": plan.new, "changed": plan.changed, "unchanged": plan.unchanged, "unchanged_quarantined": plan.unchanged_quarantined}
     shots = {key: [d.shot_id for d in found] for key, found in deliveries.items()}
     problems = {d.shot_id: [str(p) for p in d.problems] for d in plan.extract if d.problems}
-    return {"character": plan.character, **shots, "removed": plan.removed, "rechecked": sorted(plan.rechecked), "layout_problems": problems}
+    return {
+        "character": plan.character, **shots, "removed": plan.removed, "rechecked": sorted(plan.rechecked), "layout_problems": problems,
+        "rebuild_tables": rebuild_tables,
+    }
 
 
 def _rechecked(done: str, character: str, shots: list[str]) -> str:
@@ -321,9 +326,8 @@ def _rechecked(done: str, character: str, shots: list[str]) -> str:
     )
 
 
-def print_plans(plans: list[IngestPlan]) -> None:
-    """What an ingest would do, a column per character, then the shots it would touch by name."""
-    documents = [plan_json(p) for p in plans]
+def print_plans(documents: list[dict]) -> None:
+    """What an ingest would do (``plan_json``), a column per character, then the shots it would touch by name."""
     rows = [(label, [f"{len(doc[key]):,}" for doc in documents]) for key, label, _ in PLAN_ROWS]
     console.print(figures_table("ingest --dry-run: nothing written", [doc["character"] for doc in documents], rows))
     for doc in documents:
@@ -335,6 +339,8 @@ def print_plans(plans: list[IngestPlan]) -> None:
         for shot_id, problems in doc["layout_problems"].items():
             for problem in problems:
                 _line(f"will quarantine {doc['character']}/{shot_id}: {problem}")
+        if doc["rebuild_tables"] and not any(doc[key] for key in ("new", "changed", "removed")):
+            _line(f"will rebuild the tables of {doc['character']}: they are not made of the shots stored now (an ingest stopped part-way?)")
 
 
 # The rows of the train/evaluate table: (metric key, label, format).

@@ -285,6 +285,14 @@ class IngestSummary:
         for shot_id in rejected:
             self.quarantined[shot_id] = quarantine_lines(paths, self.character, shot_id)
 
+    def from_report(self, report: dict) -> None:
+        """Fill the figures of the tables from their report (``tables_current``), when they are kept."""
+        self.accepted = report["accepted"]
+        self.dropped = report["dropped_controllers"]
+        self.frames = report["frames"]
+        self.controller_frames = report["controller_frames"]
+        self.table_digest = report["table_digest"]
+
     def compare(self, last: Mapping[str, str], now: Mapping[str, str]) -> None:
         """Set ``changed`` from the shots of the last tables and of the new ones (``tables_content``):
         the shots whose rows are new, different or gone. Those are accepted shots extracted now,
@@ -374,29 +382,26 @@ def _prune_parts(paths: ProjectPaths, character: str, records: list[dict]) -> No
             path.unlink()
 
 
-def summary_from_report(paths: ProjectPaths, summary: IngestSummary, checks: str, plan: IngestPlan) -> IngestSummary | None:
-    """Fill a summary from the last ingest's report, when ``plan`` has nothing to extract or remove:
-    None (the tables are then rebuilt) if there is no report, or it was made under other ``checks``
-    than every shot's record now (so training accepts the tables again), or from other shots than
-    the store now holds.
+def tables_current(paths: ProjectPaths, character: Character, config: IngestConfig, plan: IngestPlan) -> dict | None:
+    """The last rebuild's report when the character's tables can be kept as they are (byte for
+    byte); None when an ingest must rebuild them: ``plan`` has shots to extract or remove, or the
+    report is missing, made under other checks than ``config``'s (training then accepts the tables
+    again), or made from other shots than the store holds.
 
     An ingest stopped after storing some shots and before rebuilding (killed, Ctrl-C, the machine
     down) leaves the store ahead of the tables, and the next one finds those shots unchanged.
     """
-    name = summary.character
+    if plan.extract or plan.removed:
+        return None
+    name = character.character
     report = last_report(paths, name)
-    if report is None or not paths.frames_table(name).is_file() or report.get("checks_sha256") != checks:
+    if report is None or not paths.frames_table(name).is_file() or report.get("checks_sha256") != checks_digest(character, config):
         return None
     # With nothing to extract or remove, the store holds exactly the unchanged shots.
     stored = {d.shot_id: d.content_sha256 for d in plan.unchanged}
     if report.get("accepted_content_sha256") != stored or report.get("quarantined") != _report_names(paths.quarantine / name):
         return None
-    summary.accepted = report["accepted"]
-    summary.dropped = report["dropped_controllers"]
-    summary.frames = report["frames"]
-    summary.controller_frames = report["controller_frames"]
-    summary.table_digest = report["table_digest"]
-    return summary
+    return report
 
 
 def tables_content(paths: ProjectPaths, character: str) -> dict[str, str]:

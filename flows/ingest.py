@@ -27,7 +27,7 @@ from prefect.utilities.annotations import quote
 
 from a2r.config import IngestConfig, load_params, section
 from a2r.env import keep_freed_memory
-from a2r.extract import ShotOutcome, checks_digest
+from a2r.extract import ShotOutcome
 from a2r.ingest import (
     IngestSummary,
     ProjectPaths,
@@ -39,8 +39,8 @@ from a2r.ingest import (
     rebuild_tables,
     remember_hashes,
     store_crash,
-    summary_from_report,
     tables_content,
+    tables_current,
 )
 from a2r.problems import clipped
 from a2r.progress import progress_bar
@@ -175,7 +175,9 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
         summary.extracted.sort()
         # Nothing new: keep the tables as they are (byte for byte) and report from the last run.
         # A plain call, not a task: a task run costs the Prefect server ~0.03 s of CPU more (measured).
-        if plan.extract or plan.removed or summary_from_report(paths, summary, checks_digest(character, config), plan) is None:
+        if (report := tables_current(paths, character, config, plan)) is not None:
+            summary.from_report(report)
+        else:
             rebuild_tables(paths, character, config, summary, fresh)
             logger.info("rebuilt the tables of %s: %d shots, %d controller-frames", name, len(summary.accepted), summary.controller_frames)
         summary.collect_quarantine(paths, plan)

@@ -141,7 +141,7 @@ def test_json_output_for_scripts(tmp_path):
     assert set(toy["dropped"]) == {"ear_ctl.wiggle", "lid_ctl.blink"}
 
     plan = json.loads(a2r(root, "--dry-run", "--json").stdout)
-    assert plan == {"dry_run": True, "characters": [{"character": "toy", "new": [], "changed": [], "unchanged": ["sh010"], "unchanged_quarantined": ["sh020"], "removed": [], "rechecked": [], "layout_problems": {}}]}
+    assert plan == {"dry_run": True, "characters": [{"character": "toy", "new": [], "changed": [], "unchanged": ["sh010"], "unchanged_quarantined": ["sh020"], "removed": [], "rechecked": [], "layout_problems": {}, "rebuild_tables": False}]}
 
 
 def test_an_ingest_that_waits_too_long_for_the_lock_says_so_in_one_line(tmp_path):

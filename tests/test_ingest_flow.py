@@ -18,7 +18,7 @@ import yaml
 
 from a2r.config import IngestConfig
 from a2r.formats import read_curves
-from a2r.ingest import ProjectPaths, extract_and_store, plan_ingest, store_crash
+from a2r.ingest import ProjectPaths, extract_and_store, plan_ingest, store_crash, tables_current
 from a2r.rig import load_character
 from tests.deliveries import KEYED, TOY_RIG, dvc_project, dvc_status, edit_keeping_stats, extract_or_die, run, settle, write_project, write_shot
 
@@ -115,10 +115,12 @@ def test_an_ingest_stopped_before_its_rebuild_is_completed_by_the_next(project, 
     ingest(root=str(project), record_versions=False)
     write_shot(project, "sh020", n_frames=60, seed=8, fmt="ma")  # delivered again, longer
     stopped_ingest()
+    assert tables_current(paths, character, config, plan_ingest(paths, character, config)) is None, "a dry run must say the ingest rebuilds"
     [summary] = ingest(root=str(project), record_versions=False)
     assert summary.extracted == [] and summary.accepted == ["sh010", "sh020", "sh030"]
     assert pd.read_parquet(paths.shots_table("toy")).set_index("shot").loc["sh020", "n_frames"] == 60
     assert summary.changed == ["sh020"], "the tables changed: a retraining must hear of it"
+    assert tables_current(paths, character, config, plan_ingest(paths, character, config)) is not None
 
     write_shot(project, "sh040", seed=4)  # a new shot in, a broken one out
     (paths.shots / "toy" / "sh010" / "shot.yaml").write_text("emotion: smug\n")
