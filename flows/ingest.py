@@ -180,6 +180,8 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
         else:
             rebuild_tables(paths, character, config, summary, fresh)
             logger.info("rebuilt the tables of %s: %d shots, %d controller-frames", name, len(summary.accepted), summary.controller_frames)
+            for controller, why in summary.dropped.items():  # the run's log says what training will not see
+                logger.info("dropped %s: %s", controller, why)
         summary.collect_quarantine(paths, plan)
         summary.compare(last, tables_content(paths, name))
         remember_hashes(paths, plan, extracted)

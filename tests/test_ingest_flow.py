@@ -137,16 +137,28 @@ def test_an_ingest_stopped_before_its_rebuild_is_completed_by_the_next(project, 
     assert broken.extracted == ["sh020"] and broken.accepted == ["sh030", "sh040"] and broken.changed == ["sh020"]
 
 
-def test_ingest_emits_an_event_for_the_changed_character(project, prefect_harness):
+def test_ingest_emits_an_event_for_the_changed_character_and_logs_the_dropped_controllers(project, prefect_harness):
     import asyncio
 
     from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import LogFilter, LogFilterFlowRunId
     from prefect.events.filters import EventFilter, EventNameFilter, EventOccurredFilter, EventResourceFilter
 
     from flows.ingest import EVENT, ingest
 
     started = datetime.now(timezone.utc)
-    ingest(root=str(project), record_versions=False)
+    state = ingest(root=str(project), record_versions=False, return_state=True)
+
+    async def read_run_log() -> list[str]:
+        async with get_client() as client:
+            for _ in range(50):  # logs reach the server asynchronously too
+                logs = await client.read_logs(LogFilter(flow_run_id=LogFilterFlowRunId(any_=[state.state_details.flow_run_id])))
+                if any(log.message.startswith("dropped ") for log in logs):
+                    return [log.message for log in logs]
+                await asyncio.sleep(0.2)
+        return []
+
+    assert {"dropped lid_ctl.blink: constant value 0 in every shot", "dropped ear_ctl.wiggle: no key in any shot"} <= set(asyncio.run(read_run_log()))
 
     async def read() -> list:
         async with get_client() as client:
