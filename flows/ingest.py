@@ -173,7 +173,7 @@ def ingest_character(paths: ProjectPaths, character: Character, config: IngestCo
         for shot_id in plan.removed:
             forget_shot(paths, name, shot_id)
         summary.extracted.sort()
-        # Nothing new: keep the tables as they are (byte for byte) and report from the last run.
+        # Tables still made of the stored shots: keep them as they are (byte for byte), report from the last run.
         # A plain call, not a task: a task run costs the Prefect server ~0.03 s of CPU more (measured).
         if (report := tables_current(paths, character, config, plan)) is not None:
             summary.from_report(report)
