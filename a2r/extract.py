@@ -138,8 +138,8 @@ def extract_shot(delivery: Delivery, character: Character, config: IngestConfig)
         return ShotOutcome(delivery.hashed(), problems=tuple(problems))
     notes: list[str] = []
     spec, weights = _spec(delivery, character, problems)
-    if weights is not None and isinstance(spec.emotion, dict) and not math.isclose(total := math.fsum(spec.emotion.values()), 1.0):
-        notes.append(f"emotion weights sum to {total:g}: scaled to sum to 1")
+    if weights is not None and not math.isclose(spec.emotion_sum, 1.0):
+        notes.append(f"emotion weights sum to {spec.emotion_sum:g}: scaled to sum to 1")
     clip = _clip(delivery, problems)
     if clip is not None:
         _check_rig(clip, spec, character, delivery.curves.name, problems)

@@ -114,6 +114,11 @@ class ShotSpec(StrictModel):
             return _check_weights(value, LocatedError)
         raise ValueError(f"expected an emotion label (happy) or weights ({{happy: 0.7, surprised: 0.3}}), got {value!r}")
 
+    @property
+    def emotion_sum(self) -> float:
+        """What the delivered weights add up to (1 for a label): ``emotion_weights`` scales them to 1."""
+        return 1.0 if isinstance(self.emotion, str) else math.fsum(self.emotion.values())
+
     def emotion_weights(self, emotions: Sequence[str]) -> dict[str, float]:
         """Weights for every registry emotion (in registry order), summing to 1.
 
@@ -130,7 +135,7 @@ class ShotSpec(StrictModel):
                 hints.append(f"{label!r} (did you mean {close[0]!r}?)" if close else repr(label))
             noun = "emotion" if len(unknown) == 1 else "emotions"
             raise ValueError(f"unknown {noun} {', '.join(hints)}; known emotions: {', '.join(emotions)}")
-        total = math.fsum(weights.values())
+        total = self.emotion_sum
         return {label: weights.get(label, 0.0) / total for label in emotions}
 
 
