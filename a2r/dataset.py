@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -43,6 +44,7 @@ class ShotData:
     out_slope: np.ndarray  # (T, K)
     phones: list[tuple[float, float, str]] = field(default_factory=list)  # seconds from frame 0
     offset_s: float = 0.0
+    audio_path: Path | None = None  # the delivery, frame 0 at ``offset_s`` (plots read its waveform)
 
     @property
     def n_frames(self) -> int:
@@ -227,6 +229,7 @@ def load_region(
             out_slope=(_pivot(rows, "out_slope", len(controllers), n) / span).astype(np.float32),
             phones=phones,
             offset_s=float(shot.audio_offset_s),
+            audio_path=audio,
         )
         data[role].append(item)
 
