@@ -15,7 +15,14 @@ curve as the baseline for key placement.
   emotion in turn; the share of (shot, emotion) pairs whose mean pose lies nearest the animators'
   mean pose for that emotion (training shots, by their strongest emotion);
 - ``bilabial_closure`` (regions with a ``closure`` controller, shots with phones): the share of
-  P, B, M phones during which the delivered closure curve is above its ``closed_above`` level.
+  P, B, M phones during which the delivered closure curve is above its ``closed_above`` level;
+- ``speech_pause_motion_ratio`` (shots with phones): mean frame-to-frame motion of the delivered
+  curve during speech over that during pauses (silences of at least 0.2 s: SIL phones and time no
+  phone covers), pooled over the shots; beside it ``speech_pause_motion_ratio_dense`` (the dense
+  curve) and ``speech_pause_motion_ratio_animator`` (the animator's: how still a pause should be);
+  None without pause frames, or when the pauses hold perfectly still;
+- ``pause_rmse`` and ``pause_rmse_delivered`` (shots with phones): ``value_rmse`` and
+  ``curve_rmse`` on the pause frames only (None without any).
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ from a2r.phones import BILABIALS, parse_phone
 from a2r.rig import Region
 
 RIDGE_LAMBDAS = (0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0)
+MIN_PAUSE_S = 0.2  # a silence shorter than this is a breath between words, not a pause
 
 
 @dataclass(frozen=True)
@@ -170,6 +178,85 @@ def closed_share(results: list[ShotResult], index: int, closed_above: float, fps
     return closed / total if total else None
 
 
+def speech_spans(phones: list[tuple[float, float, str]]) -> list[tuple[float, float]]:
+    """The (start, end) seconds of speech: non-pause phones, overlapping or touching ones merged."""
+    spans: list[tuple[float, float]] = []
+    for start, end, phone in sorted(phones):
+        if parse_phone(phone)[0] == "SIL" or end <= start:
+            continue
+        if spans and start <= spans[-1][1]:
+            spans[-1] = (spans[-1][0], max(spans[-1][1], end))
+        else:
+            spans.append((start, end))
+    return spans
+
+
+def pause_spans(
+    phones: list[tuple[float, float, str]], duration_s: float, min_pause_s: float = MIN_PAUSE_S
+) -> list[tuple[float, float]]:
+    """The (start, end) seconds of the pauses within ``[0, duration_s]``: silences of at least
+    ``min_pause_s`` (SIL phones, time no phone covers, before the first and after the last phone).
+
+    Empty without phones: nothing says where such a shot's speech is.
+    """
+    if not phones:
+        return []
+    edges = [0.0, *(t for span in speech_spans(phones) for t in span), duration_s]
+    gaps = [(max(start, 0.0), min(end, duration_s)) for start, end in zip(edges[::2], edges[1::2])]
+    return [(start, end) for start, end in gaps if end - start >= min_pause_s - 1e-9]
+
+
+def pause_frames(
+    phones: list[tuple[float, float, str]], n_frames: int, fps: float, min_pause_s: float = MIN_PAUSE_S
+) -> tuple[np.ndarray, np.ndarray]:
+    """(speech, pause) (T,) bool masks: frames (frame ``i`` at ``i / fps`` s) inside a speech phone,
+    and inside a pause of at least ``min_pause_s``; a short silence is in neither."""
+    times = np.arange(n_frames) / fps
+
+    def inside(spans: list[tuple[float, float]]) -> np.ndarray:
+        mask = np.zeros(n_frames, dtype=bool)
+        for start, end in spans:
+            mask |= (times >= start - 1e-9) & (times < end - 1e-9)
+        return mask
+
+    return inside(speech_spans(phones)), inside(pause_spans(phones, n_frames / fps, min_pause_s))
+
+
+def speech_pause_motion_ratio(curves: list[np.ndarray], masks: list[tuple[np.ndarray, np.ndarray]]) -> float | None:
+    """Mean frame-to-frame motion of (T, K) ``curves`` in speech over that in pauses, pooled over
+    shots (the step t-1 -> t counts where frame t lies); None without speech or pause frames, or
+    when the pauses are perfectly still (no finite ratio)."""
+    totals, counts = np.zeros(2), np.zeros(2)
+    for curve, (speech, pause) in zip(curves, masks):
+        motion = np.abs(np.diff(curve.astype(np.float64), axis=0)).mean(1)  # (T - 1,) into frames 1..T-1
+        for i, mask in enumerate((speech[1:], pause[1:])):
+            totals[i] += motion[mask].sum()
+            counts[i] += mask.sum()
+    if not counts.all() or totals[1] == 0:
+        return None
+    return float((totals[0] / counts[0]) / (totals[1] / counts[1]))
+
+
+def pause_metrics(results: list[ShotResult], fps: float) -> dict[str, float | None]:
+    """How the model moves in pauses, beside the animator, on the held-out shots with phones."""
+    phoned = [r for r in results if r.shot.phones]
+    masks = [pause_frames(r.shot.phones, r.shot.n_frames, fps) for r in phoned]
+    has_pauses = any(pause.any() for _, pause in masks)
+
+    def pause_rmse(curves: list[np.ndarray]) -> float | None:
+        errors = [(c - r.shot.values)[pause] for c, r, (_, pause) in zip(curves, phoned, masks)]
+        return rmse(errors) if has_pauses else None
+
+    dense, delivered = [r.prediction.dense for r in phoned], [r.delivered for r in phoned]
+    return {
+        "speech_pause_motion_ratio": speech_pause_motion_ratio(delivered, masks),
+        "speech_pause_motion_ratio_dense": speech_pause_motion_ratio(dense, masks),
+        "speech_pause_motion_ratio_animator": speech_pause_motion_ratio([r.shot.values for r in phoned], masks),
+        "pause_rmse": pause_rmse(dense),
+        "pause_rmse_delivered": pause_rmse(delivered),
+    }
+
+
 def emotion_accuracy_of(model: RegionModel, data: RegionData) -> float:
     """Decode each held-out shot with each emotion; share landing nearest that emotion's animator centroid."""
     n_emotions = len(data.emotions)
@@ -223,6 +310,7 @@ def evaluate(
         "baseline_reduce_density_ratio": reduce_density,
         "emotion_accuracy": emotion_accuracy_of(model, data) if region.emotion_content else None,
         "bilabial_closure": None,
+        **pause_metrics(results, data.fps),
         "n_train_frames": int(sum(s.n_frames for s in data.train)),
         "n_val_frames": int(sum(s.n_frames for s in data.val)),
         "n_test_frames": int(sum(s.n_frames for s in data.test)),

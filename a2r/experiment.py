@@ -17,17 +17,18 @@ from pydantic import BaseModel, ConfigDict
 
 from a2r.atomic import exclusive
 from a2r.audio import FeatureCache, FeatureConfig
+from a2r.audio_io import AudioError, load_audio
 from a2r.bundle import RegionModel
 from a2r.checkpoints import Checkpoints, History, fingerprint
 from a2r.config import load_params, section
-from a2r.dataset import RegionData, closure_of, load_region
-from a2r.evaluation import ShotResult, error_breakdown, evaluate, match_counts, write_metrics
+from a2r.dataset import RegionData, ShotData, closure_of, load_region
+from a2r.evaluation import ShotResult, error_breakdown, evaluate, match_counts, pause_spans, write_metrics
 from a2r.keys import Contact, KeyConfig, calibrate_thresholds, contact_frames
 from a2r.layout import ProjectPaths, RunPaths
 from a2r.nets.audionet import AudioNet, AudioNetConfig
 from a2r.nets.cvae import CVAE, CVAEConfig
 from a2r.nets.keynet import KeyNet, KeyNetConfig
-from a2r.plots import plot_errors, plot_key_timing, plot_losses, plot_shot_curves
+from a2r.plots import plot_errors, plot_key_timing, plot_long_line, plot_losses, plot_shot_curves
 from a2r.rig import Character, Region
 from a2r.tracking import log_metrics
 from a2r.training import TrainConfig
@@ -171,9 +172,24 @@ def data_as_heard_by(model: RegionModel, root: str | Path, rig: Character, val_s
     )
 
 
+def _waveform_of(shot: ShotData, fps: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """(seconds from frame 0, samples) of a shot's audio over its frames; None when it has no
+    audio file or the file is gone (a plot is no reason to fail an evaluation)."""
+    if shot.audio_path is None:
+        return None
+    try:
+        audio = load_audio(shot.audio_path, sample_rate=None)
+    except AudioError:
+        return None
+    seconds = np.arange(len(audio.samples)) / audio.sample_rate - shot.offset_s
+    inside = (seconds >= 0) & (seconds <= shot.n_frames / fps)
+    return seconds[inside], audio.samples[inside]
+
+
 def write_plots(model: RegionModel, results: list[ShotResult], histories: list[History], folder: Path) -> list[Path]:
     """The evaluation's PNGs: curves and key timing on the held-out shot with most keys, where the
-    error lies (per controller and per held-out shot), and the losses.
+    error lies (per controller and per held-out shot), the longest held-out line with its audio and
+    pauses, and the losses.
 
     Without ``histories`` (a re-evaluation) the losses plot of the training is left as it is.
     """
@@ -181,10 +197,11 @@ def write_plots(model: RegionModel, results: list[ShotResult], histories: list[H
     result = max(results, key=lambda r: (int(r.shot.is_key.sum()), r.shot.name))
     shot, prediction = result.shot, result.prediction
     title = f"{model.character} {model.region}: held-out shot {shot.name}"
-    curves, timing, errors, losses = (
+    curves, timing, errors, long_line, losses = (
         folder / "curves.png",
         folder / "key-timing.png",
         folder / "errors.png",
+        folder / "long-line.png",
         folder / "losses.png",
     )
     plot_shot_curves(
@@ -213,10 +230,25 @@ def write_plots(model: RegionModel, results: list[ShotResult], histories: list[H
         errors,
         f"{model.character} {model.region}: error on the {len(results)} held-out shots",
     )
+    longest = max(results, key=lambda r: (r.shot.n_frames, r.shot.name))
+    line, seconds = longest.shot, longest.shot.n_frames / model.fps
+    plot_long_line(
+        controllers=model.controllers,
+        animator=line.values,
+        animator_keys=line.is_key,
+        dense=longest.prediction.dense,
+        delivered=longest.delivered,
+        pauses=pause_spans(line.phones, seconds),
+        fps=model.fps,
+        waveform=_waveform_of(line, model.fps),
+        path=long_line,
+        title=f"{model.character} {model.region}: longest held-out line {line.name} ({seconds:.1f} s)",
+    )
+    plots = [curves, timing, errors, long_line]
     if not histories:
-        return [curves, timing, errors]
+        return plots
     plot_losses({h.net: h.epochs for h in histories}, losses)
-    return [curves, timing, errors, losses]
+    return [*plots, losses]
 
 
 def reevaluate(root: Path, rig: Character, region: str, settings: Settings) -> dict:

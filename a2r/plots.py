@@ -163,6 +163,51 @@ def plot_key_timing(
     _save(fig, path)
 
 
+def plot_long_line(
+    controllers: list[str],
+    animator: np.ndarray,
+    animator_keys: np.ndarray,
+    dense: np.ndarray,
+    delivered: np.ndarray,
+    pauses: list[tuple[float, float]],
+    fps: float,
+    waveform: tuple[np.ndarray, np.ndarray] | None,
+    path: str | Path,
+    title: str,
+    max_curves: int = 4,
+) -> None:
+    """A long held-out line: its waveform (``(seconds, samples)`` from frame 0, None: no audio) and
+    the busiest controllers, animator (black), model keys (orange) and dense (light blue), with the
+    pauses shaded, so what the model does while nobody speaks shows."""
+    picked = _busiest(animator_keys, animator, max_curves)
+    fig, axes = plt.subplots(len(picked) + 1, 1, figsize=(12, 1.5 * len(picked) + 2.2), sharex=True, squeeze=False)
+    axes = axes[:, 0]
+    seconds = np.arange(len(animator)) / fps
+    if waveform is None:
+        axes[0].text(0.5, 0.5, "audio not found", transform=axes[0].transAxes, ha="center", fontsize=8, color="0.5")
+    else:
+        axes[0].plot(*waveform, color="0.35", lw=0.4)
+    axes[0].set_ylabel("audio", rotation=0, ha="right", fontsize=8)
+    axes[0].set_title(title, fontsize=10)
+    for ax, k in zip(axes[1:], picked):
+        ax.plot(seconds, animator[:, k], color="0.15", lw=1.5, label="animator")
+        ax.plot(seconds, dense[:, k], color="tab:blue", lw=0.9, alpha=0.45, label="model (dense)")
+        ax.plot(seconds, delivered[:, k], color="tab:orange", lw=1.2, label="model (keys)")
+        ax.set_ylabel(controllers[k], rotation=0, ha="right", fontsize=8)
+        ax.set_ylim(-0.05, 1.05)
+    for ax in axes:
+        for start, end in pauses:
+            ax.axvspan(start, end, color="tab:green", alpha=0.12, lw=0)
+    axes[1].legend(loc="upper right", fontsize=7, frameon=False, ncol=3)
+    axes[-1].set_xlim(0, len(animator) / fps)
+    axes[-1].set_xlabel(
+        "seconds (green: pauses; values as a share of each controller's range)"
+        if pauses
+        else "seconds (no pause found: no phones, or none long enough)"
+    )
+    _save(fig, path)
+
+
 def plot_errors(breakdown: ErrorBreakdown, path: str | Path, title: str) -> None:
     """Where the held-out error lies: per controller (model dense and keyed, beside how far the
     animator moves it) and per held-out shot (the dashed line is the pooled ``value_rmse``)."""

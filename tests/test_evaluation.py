@@ -11,13 +11,25 @@ from a2r.evaluation import (
     ShotResult,
     closed_share,
     error_breakdown,
+    evaluate,
     frame_features,
     key_scores,
     match_keys,
+    pause_frames,
+    pause_metrics,
+    pause_spans,
     ridge_baseline,
     rmse,
 )
 from tests.test_nets import FEATURES, toy_region
+
+PAUSE_KEYS = {
+    "speech_pause_motion_ratio",
+    "speech_pause_motion_ratio_dense",
+    "speech_pause_motion_ratio_animator",
+    "pause_rmse",
+    "pause_rmse_delivered",
+}
 
 
 def test_match_keys_pairs_one_to_one_within_a_frame():
@@ -102,3 +114,102 @@ def test_error_breakdown_names_the_controller_and_shot_the_error_is_in_and_pools
     assert np.sqrt(np.average(breakdown.dense_by_shot**2, weights=breakdown.frames_by_shot)) == pytest.approx(
         pooled, rel=1e-5
     )
+
+
+# 2 s at 10 fps: speech 0.3-0.7, 0.8-1.0, 1.4-1.6; silences 0-0.3, 0.7-0.8 (short), 1.0-1.4, 1.6-2.0
+PHONES = [(0.3, 0.5, "HH"), (0.5, 0.7, "AH0"), (0.7, 0.8, "sp"), (0.8, 1.0, "L"), (1.0, 1.4, "SIL"), (1.4, 1.6, "OW1")]
+SPEECH = [3, 4, 5, 6, 8, 9, 14, 15]
+PAUSE = [0, 1, 2, 10, 11, 12, 13, 16, 17, 18, 19]
+
+
+def test_pause_frames_split_speech_from_pauses_of_at_least_the_minimum():
+    speech, pause = pause_frames(PHONES, 20, 10.0)
+    assert np.flatnonzero(speech).tolist() == SPEECH
+    assert np.flatnonzero(pause).tolist() == PAUSE  # frame 7: a 0.1 s silence, neither
+    assert pause_spans(PHONES, 2.0) == [(0.0, 0.3), (1.0, 1.4), (1.6, 2.0)]
+    unlabelled = [p for p in PHONES if p[2] != "SIL"]  # time no phone covers is silence too
+    np.testing.assert_array_equal(pause_frames(unlabelled, 20, 10.0)[1], pause)
+    _, long_only = pause_frames(PHONES, 20, 10.0, min_pause_s=0.35)
+    assert np.flatnonzero(long_only).tolist() == [10, 11, 12, 13, 16, 17, 18, 19]
+    speech, pause = pause_frames([], 20, 10.0)
+    assert not speech.any() and not pause.any()
+
+
+def shot_result(values: np.ndarray, phones: list, dense: np.ndarray | None = None, delivered=None) -> ShotResult:
+    """A held-out shot whose model output is ``dense`` and ``delivered`` (default: the animator's values)."""
+    n, k = values.shape
+    dense = values if dense is None else dense
+    shot = ShotData("s", 1, np.ones(1), np.zeros((1, 1)), values, np.zeros((n, k), bool), values, values, phones=phones)
+    return ShotResult(shot, Prediction(dense, dense, dense, dense, [], []), values if delivered is None else delivered)
+
+
+def moving(steps: np.ndarray) -> np.ndarray:
+    """(T, 2) curves moving ``steps[t]`` from frame t-1 to t, one up and one down."""
+    path = np.cumsum(steps)
+    return np.stack([0.5 + path, 0.5 - path], axis=1)
+
+
+def test_speech_pause_motion_ratio_pools_speech_and_pause_motion_over_shots():
+    speech, pause = pause_frames(PHONES, 20, 10.0)
+    steps = np.where(speech, 0.1, np.where(pause, 0.01, 0.7))  # frame 7's step is in neither
+    calm = shot_result(moving(steps), PHONES, dense=moving(steps * 2), delivered=moving(np.where(pause, 0.0, steps)))
+    no_phones = shot_result(moving(np.full(20, 0.3)), [])  # left out
+    metrics = pause_metrics([calm, no_phones], 10.0)
+    assert metrics["speech_pause_motion_ratio_animator"] == pytest.approx(10.0, abs=1e-9)
+    assert metrics["speech_pause_motion_ratio_dense"] == pytest.approx(10.0, abs=1e-9)
+    assert metrics["speech_pause_motion_ratio"] is None  # perfectly still pauses: no finite ratio
+
+    busy = shot_result(moving(np.where(speech, 0.3, np.where(pause, 0.01, 0.7))), PHONES)
+    pooled = pause_metrics([calm, busy], 10.0)["speech_pause_motion_ratio_animator"]
+    n_speech, n_pause = len(SPEECH), len(PAUSE) - 1  # frame 0's pause has no step into it
+    expected = ((0.1 + 0.3) * n_speech / (2 * n_speech)) / ((0.01 + 0.01) * n_pause / (2 * n_pause))
+    assert pooled == pytest.approx(expected, abs=1e-9)  # 20, not a mean of the shots' ratios
+
+    assert pause_metrics([no_phones], 10.0) == dict.fromkeys(PAUSE_KEYS)
+    assert pause_metrics([shot_result(moving(steps), [(0.0, 2.0, "AA1")])], 10.0) == dict.fromkeys(PAUSE_KEYS)
+
+
+def test_pause_rmse_is_the_error_on_pause_frames_only():
+    _, pause = pause_frames(PHONES, 20, 10.0)
+    truth = np.full((20, 2), 0.5)
+    dense = truth + np.where(pause, 0.2, 0.4)[:, None]  # the speech error must not count
+    delivered = truth + np.where(pause[:, None], [0.1, 0.3], 0.5)
+    metrics = pause_metrics([shot_result(truth, PHONES, dense=dense, delivered=delivered)], 10.0)
+    assert metrics["pause_rmse"] == pytest.approx(0.2)
+    assert metrics["pause_rmse_delivered"] == pytest.approx(np.sqrt((0.1**2 + 0.3**2) / 2))
+
+
+def test_write_plots_draws_the_longest_held_out_line_with_its_audio_and_pauses(tmp_path):
+    import soundfile as sf
+    import torch
+
+    from a2r.experiment import Settings, assemble, write_plots
+    from a2r.nets.audionet import AudioNet, AudioNetConfig
+    from a2r.nets.cvae import CVAE, CVAEConfig
+    from a2r.nets.keynet import KeyNet, KeyNetConfig
+    from a2r.rig import Region
+
+    torch.manual_seed(0)
+    data = toy_region(n_shots=6, n_frames=30)
+    data.test.append(toy_region(n_shots=3, n_frames=48, seed=1).test[0])  # the longest: 2 s at 24 fps
+    line = data.test[-1]
+    line.name, line.offset_s, line.audio_path = "long", 0.5, tmp_path / "long.wav"
+    line.phones = [(0.4, 0.9, "AA1"), (1.5, 1.8, "M")]
+    sf.write(line.audio_path, np.sin(np.arange(3 * 8000) * 0.05) * 0.3, 8000)
+    region = Region(controllers=["*"])
+    nets = (
+        CVAE(2, 3, CVAEConfig(latent=3, hidden=8)),
+        AudioNet(FEATURES, 3, AudioNetConfig(channels=8, gru=6, hidden=8)),
+        KeyNet(FEATURES, 2, KeyNetConfig(channels=8)),
+    )
+    model = assemble(data, region, Settings(), *nets)
+    metrics, results = evaluate(model, data, region, 1e-3, None)
+    assert PAUSE_KEYS <= set(metrics) and metrics["pause_rmse"] is not None
+
+    plots = write_plots(model, results, [], tmp_path / "plots")
+    assert tmp_path / "plots" / "long-line.png" in plots
+    assert (tmp_path / "plots" / "long-line.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    line.audio_path.unlink()  # the audio gone since: the plot still comes, without a waveform
+    (tmp_path / "plots" / "long-line.png").unlink()
+    write_plots(model, results, [], tmp_path / "plots")
+    assert (tmp_path / "plots" / "long-line.png").is_file()
