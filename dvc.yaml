@@ -43,6 +43,7 @@ stages:
       - a2r/atomic.py
       - a2r/audio.py
       - a2r/audio_io.py
+      - a2r/augment.py
       - a2r/bundle.py
       - a2r/checkpoints.py
       - a2r/config.py
@@ -75,6 +76,7 @@ stages:
       - flows/train.py
     params:
       - features
+      - augment
       - train
       - cvae
       - audionet

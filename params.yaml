@@ -18,6 +18,20 @@ features:
   window_frames: 12       # frames one audio window spans (0.5 s at 24 fps); even
   fmin: 60.0
   fmax: 7600.0
+  level: line             # levels relative to the line's speech level ("absolute": as recorded)
+  floor_db: 60.0          # ...and nothing kept more than this far below it
+
+augment:                  # training hears every line through other recordings too (a2r/augment.py)
+  copies: 3               # random recording chains per training line, beside its own
+  gain_db: [-25.0, 10.0]  # level change
+  snr_db: [5.0, 50.0]     # speech over the added room tone, hum and hiss
+  reverb_share: 0.5
+  rt60_s: [0.15, 0.7]
+  band_share: 0.5         # share of chains band-limited, to low_hz-high_hz
+  low_hz: [60.0, 400.0]
+  high_hz: [3000.0, 8000.0]
+  colour_db: 6.0          # largest boost or cut of a microphone's colour
+  warp: [0.88, 1.14]      # formants and pitch of other voices (VTLP of the mel filterbank)
 
 train:
   seed: 0

@@ -13,14 +13,17 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from a2r.atomic import atomic_path
 from a2r.audio_io import Audio, AudioError, load_audio, resample
+from a2r.augment import Chain
 
 SILENCE_DB = -100.0  # log-mel value of digital silence (the floor of ``power_to_db`` below)
 
@@ -37,6 +40,10 @@ class FeatureConfig(BaseModel):
     window_frames: int = Field(12, ge=2)  # animation frames one window spans (0.5 s at 24 fps)
     fmin: float = Field(60.0, ge=0)
     fmax: float = Field(7600.0, gt=0)
+    # "line": levels relative to the line's own speech level, so a quiet or loud recording of the
+    # same words looks the same; "absolute": dB as recorded.
+    level: Literal["line", "absolute"] = "line"
+    floor_db: float = Field(60.0, gt=0)  # "line": how far below the speech level anything is kept
 
     @model_validator(mode="after")
     def _check(self) -> FeatureConfig:
@@ -45,6 +52,11 @@ class FeatureConfig(BaseModel):
         if self.fmax > self.sample_rate / 2:
             raise ValueError(f"fmax {self.fmax:g} is above the Nyquist frequency of {self.sample_rate} Hz")
         return self
+
+    @property
+    def silence(self) -> float:
+        """What a column of digital silence (or audio outside the line) holds."""
+        return -self.floor_db if self.level == "line" else SILENCE_DB
 
     @property
     def window(self) -> int:
@@ -98,11 +110,25 @@ def log_mel(samples: np.ndarray, hop: int, config: FeatureConfig, filters: np.nd
     return (10.0 * np.log10(np.maximum(mel, 10 ** (SILENCE_DB / 10)))).astype(np.float32)
 
 
+LEVEL_PERCENTILE = 90  # of the columns' loudness: the level of the line's speech, whatever share pauses take
+
+
+def line_level(mel: np.ndarray, config: FeatureConfig) -> np.ndarray:
+    """(n_mels, M) a line's log-mel as ``config.level`` asks: relative to the line's speech level
+    (the 90th percentile of its columns' loudness), floored ``floor_db`` below it; or as it is."""
+    if config.level == "absolute" or mel.shape[1] == 0:
+        return mel
+    loudness = 10.0 * np.log10(np.sum(10.0 ** (mel.astype(np.float64) / 10.0), axis=0))  # (M,) dB
+    reference = np.percentile(loudness, LEVEL_PERCENTILE)
+    return np.maximum(mel - np.float32(reference), np.float32(-config.floor_db)).astype(np.float32)
+
+
 def spectrogram(audio: Audio, fps: float, config: FeatureConfig, filters: np.ndarray) -> np.ndarray:
-    """(n_mels, M) log-mel of decoded audio, resampled first to the features' rate for ``fps``."""
+    """(n_mels, M) log-mel of decoded audio at the level ``config`` asks, resampled first to the
+    features' rate for ``fps``."""
     rate = config.rate(fps)
     samples = audio.samples if audio.sample_rate == rate else resample(audio.samples, audio.sample_rate, rate)
-    return log_mel(samples, config.hop(fps), config, filters)
+    return line_level(log_mel(samples, config.hop(fps), config, filters), config)
 
 
 def frame_windows(
@@ -123,7 +149,7 @@ def frame_windows(
     times = column_times(n_frames, fps, offset_s, config)
     index = np.rint(times * config.rate(fps) / config.hop(fps)).astype(np.int64)
     inside = (index >= 0) & (index < mel.shape[1])
-    out = np.full((mel.shape[0], len(times)), SILENCE_DB, dtype=np.float32)
+    out = np.full((mel.shape[0], len(times)), config.silence, dtype=np.float32)
     out[:, inside] = mel[:, index[inside]]
     return out if stats is None else stats.apply(out)
 
@@ -170,17 +196,28 @@ def column_times(n_frames: int, fps: float, offset_s: float, config: FeatureConf
 
 @dataclass(frozen=True)
 class FeatureCache:
-    """Spectrograms on disk, one ``.npy`` per audio sha256, settings and filterbank."""
+    """Spectrograms on disk, one ``.npy`` per audio sha256, settings, filterbank and recording chain."""
 
     folder: Path
 
     def spectrogram(
-        self, audio_path: Path, audio_sha256: str, fps: float, config: FeatureConfig, filters: np.ndarray
+        self,
+        audio_path: Path,
+        audio_sha256: str,
+        fps: float,
+        config: FeatureConfig,
+        filters: np.ndarray,
+        chain: tuple[str, Callable[[Audio], Chain]] | None = None,
     ) -> np.ndarray:
         """The (n_mels, M) log-mel of an audio file at ``fps``, computed once and then read back;
-        AudioError when the file is no longer the one whose sha256 the caller knows."""
+        AudioError when the file is no longer the one whose sha256 the caller knows.
+
+        ``chain`` (a name that determines it, and how to draw it for the decoded audio) hears the
+        file through a simulated recording chain first: training's augmented copies.
+        """
         digest = hashlib.sha256(filters.tobytes()).hexdigest()[:8]
-        path = self.folder / f"{audio_sha256}-{config.digest(fps)}-{digest}.npy"
+        heard = f"-{hashlib.sha256(chain[0].encode()).hexdigest()[:12]}" if chain else ""
+        path = self.folder / f"{audio_sha256}-{config.digest(fps)}-{digest}{heard}.npy"
         if path.is_file():
             return np.load(path, allow_pickle=False)
         audio = load_audio(audio_path, sample_rate=None)
@@ -190,11 +227,21 @@ class FeatureCache:
                 f"changed since ingest (sha256 {audio.info.sha256[:12]}, the tables say {audio_sha256[:12]})",
                 "audio.changed",
             )
+        if chain:
+            samples, rate = chain[1](audio).apply(audio.samples, audio.sample_rate)
+            audio = replace(audio, samples=samples, sample_rate=rate)
         mel = spectrogram(audio, fps, config, filters)
         with atomic_path(path) as tmp:
             with open(tmp, "wb") as handle:
                 np.save(handle, mel, allow_pickle=False)
         return mel
+
+
+def warped_filters(filters: np.ndarray, factor: float) -> np.ndarray:
+    """(n_mels, n_bins) a filterbank whose bands sit ``factor`` times higher: it hears a voice whose
+    formants and pitch are ``factor`` times higher as ``filters`` hears the original (VTLP)."""
+    bins = np.arange(filters.shape[1], dtype=np.float64)
+    return np.stack([np.interp(bins / factor, bins, row) for row in filters]).astype(np.float32)
 
 
 @dataclass(frozen=True)

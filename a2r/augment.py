@@ -183,6 +183,7 @@ class AugmentConfig(BaseModel):
     low_hz: tuple[float, float] = (60.0, 400.0)
     high_hz: tuple[float, float] = (3000.0, 8000.0)
     colour_db: float = Field(6.0, ge=0)  # largest boost or cut of a microphone's colour
+    warp: tuple[float, float] = (0.88, 1.14)  # voices with formants this many times higher (VTLP)
 
 
 def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:

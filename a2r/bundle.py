@@ -39,7 +39,7 @@ from a2r.nets.cvae import CVAE, CVAEConfig
 from a2r.nets.keynet import KeyNet, KeyNetConfig
 from a2r.split import Split
 
-FORMAT = "a2r.bundle/1"
+FORMAT = "a2r.bundle/2"  # 2: features relative to the line's level (FeatureConfig.level)
 GRU_PIECE, GRU_CONTEXT = 192, 48  # frames of a long line's pieces through AudioNet, and of context each side
 MEL_FILTERS = "features.mel_filters"  # the tensor of weights.safetensors that holds the mel filterbank
 

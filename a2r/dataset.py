@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from a2r.audio import FeatureCache, FeatureConfig, MelStats, mel_filters, shot_features
-from a2r.audio_io import AudioError
+from a2r.audio import FeatureCache, FeatureConfig, MelStats, frame_windows, mel_filters, shot_features, warped_filters
+from a2r.audio_io import Audio, AudioError
+from a2r.augment import AugmentConfig, Chain, draw_chain, speech_level
 from a2r.config import ConfigError, IngestConfig, load_params, section
 from a2r.layout import ProjectPaths
 from a2r.phones import PhonesError, read_phones
@@ -45,6 +46,7 @@ class ShotData:
     phones: list[tuple[float, float, str]] = field(default_factory=list)  # seconds from frame 0
     offset_s: float = 0.0
     audio_path: Path | None = None  # the delivery, frame 0 at ``offset_s`` (plots read its waveform)
+    heard: list[np.ndarray] = field(default_factory=list)  # training's: windows as other recordings would give them
 
     @property
     def n_frames(self) -> int:
@@ -170,13 +172,16 @@ def load_region(
     mel_stats: MelStats | None = None,
     split: Split | None = None,
     filters: np.ndarray | None = None,
+    augment: AugmentConfig | None = None,
+    seed: int = 0,
 ) -> RegionData:
     """Read a character's tables and the region's shots; compute (or reuse) their features.
 
     The shots not held out are split as ``split`` says (a trained model's own: shots delivered
     since are left out), else by ``val_share``. Mels are normalised with ``mel_stats`` when given
     (a trained model's own), else with statistics measured on the training shots; ``filters`` is
-    the mel filterbank (a trained model's own, else librosa's for these settings).
+    the mel filterbank (a trained model's own, else librosa's for these settings). With ``augment``,
+    training shots are also heard through its random recording chains (drawn from ``seed``).
     """
     name = character.character
     tables = region_tables(paths, character, region, val_share, split)
@@ -231,11 +236,24 @@ def load_region(
             offset_s=float(shot.audio_offset_s),
             audio_path=audio,
         )
+        if role == "train" and augment is not None:
+            item.heard = heard_copies(
+                cache,
+                audio,
+                shot.audio_sha256,
+                item,
+                fps=character.fps,
+                features=features,
+                filters=filters,
+                augment=augment,
+                seed=seed,
+            )
         data[role].append(item)
 
     stats = mel_stats or MelStats.fit([s.windows for s in data["train"]])
     for shot in data["train"] + data["val"] + data["test"]:
         shot.windows = stats.apply(shot.windows)
+        shot.heard = [stats.apply(w) for w in shot.heard]
     return RegionData(
         character=name,
         region=region,
@@ -252,3 +270,32 @@ def load_region(
         table_digest=tables.table_digest,
         split=split,
     )
+
+
+def heard_copies(
+    cache: FeatureCache,
+    audio: Path,
+    sha256: str,
+    shot: ShotData,
+    *,
+    fps: float,
+    features: FeatureConfig,
+    filters: np.ndarray,
+    augment: AugmentConfig,
+    seed: int,
+) -> list[np.ndarray]:
+    """A training shot's windows as ``augment.copies`` other recordings of other voices would give them:
+    each copy a random recording chain and a warped filterbank, fixed by the audio and ``seed``."""
+    key = int(sha256[:12], 16)
+    copies = []
+    for copy in range(augment.copies):
+        warp = float(np.random.default_rng([seed, copy, key, 1]).uniform(*augment.warp))
+
+        def draw(decoded: Audio, copy: int = copy) -> Chain:
+            level = speech_level(decoded.samples, decoded.sample_rate)
+            return draw_chain(np.random.default_rng([seed, copy, key, 0]), augment, level)
+
+        name = json.dumps([augment.model_dump(mode="json"), seed, copy])
+        mel = cache.spectrogram(audio, sha256, fps, features, warped_filters(filters, warp), chain=(name, draw))
+        copies.append(frame_windows(mel, fps, features, n_frames=shot.n_frames, offset_s=shot.offset_s))
+    return copies

@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict
 from a2r.atomic import exclusive
 from a2r.audio import FeatureCache, FeatureConfig
 from a2r.audio_io import AudioError, load_audio
+from a2r.augment import AugmentConfig
 from a2r.bundle import RegionModel
 from a2r.checkpoints import Checkpoints, History, fingerprint
 from a2r.config import load_params, section
@@ -33,7 +34,7 @@ from a2r.rig import Character, Region
 from a2r.tracking import log_metrics
 from a2r.training import TrainConfig
 
-SECTIONS = ("features", "train", "cvae", "audionet", "keynet", "keying")
+SECTIONS = ("features", "augment", "train", "cvae", "audionet", "keynet", "keying")
 
 
 class Settings(BaseModel):
@@ -42,6 +43,7 @@ class Settings(BaseModel):
     model_config = ConfigDict(frozen=True)
 
     features: FeatureConfig = FeatureConfig()
+    augment: AugmentConfig = AugmentConfig()
     train: TrainConfig = TrainConfig()
     cvae: CVAEConfig = CVAEConfig()
     audionet: AudioNetConfig = AudioNetConfig()
@@ -96,6 +98,7 @@ def net_checkpoints(
         data.table_digest,
         data.controllers,
         settings.features.model_dump(),
+        settings.augment.model_dump(),
         settings.train.model_dump(),
         config.model_dump(),
         *upstream,

@@ -21,7 +21,6 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 
-from a2r.audio import SILENCE_DB
 from a2r.checkpoints import Checkpoints, History
 from a2r.dataset import RegionData, ShotData
 from a2r.env import usable_cores
@@ -194,10 +193,12 @@ def collate(
     silence: np.ndarray,
     slopes: list[np.ndarray],
     latents: list[np.ndarray] | None = None,
+    heard: list[np.ndarray] | None = None,
 ) -> dict[str, torch.Tensor]:
     """Pad chunks to the longest: windows with silence, targets with zeros under a (B, T) mask.
 
-    ``slopes`` and ``latents`` are per shot, as ``slope_targets`` and ``latents`` give them.
+    ``slopes`` and ``latents`` are per shot, as ``slope_targets`` and ``latents`` give them;
+    ``heard`` is per chunk, the windows it is heard through (default: its shot's own).
     """
     longest = max(c.stop - c.start for c in picked)
     n_ctl = shots[0].values.shape[1]
@@ -211,7 +212,8 @@ def collate(
     emotion = np.stack([shots[c.shot].emotion for c in picked])
     for row, c in enumerate(picked):
         shot, n = shots[c.shot], c.stop - c.start
-        windows[row, :, : (n - 1) * mpf + window] = shot.windows[:, c.start * mpf : (c.stop - 1) * mpf + window]
+        source = heard[row] if heard is not None else shot.windows
+        windows[row, :, : (n - 1) * mpf + window] = source[:, c.start * mpf : (c.stop - 1) * mpf + window]
         mask[row, :n] = True
         values[row, :n] = shot.values[c.start : c.stop]
         is_key[row, :n] = shot.is_key[c.start : c.stop]
@@ -234,13 +236,14 @@ def collate(
 
 def silence_column(data: RegionData) -> np.ndarray:
     """(n_mels,) what digital silence looks like after normalisation: the padding of chunks."""
-    return data.mel_stats.apply(np.full((len(data.mel_stats.mean), 1), SILENCE_DB, dtype=np.float32))[:, 0]
+    return data.mel_stats.apply(np.full((len(data.mel_stats.mean), 1), data.features.silence, dtype=np.float32))[:, 0]
 
 
 def chunk_batches(
     data: RegionData, shots: list[ShotData], config: TrainConfig, latents: list[np.ndarray] | None = None
 ) -> Callable[[np.random.Generator], Iterator[dict[str, torch.Tensor]]]:
-    """Shuffled batches of shot chunks, for AudioNet and KeyNet."""
+    """Shuffled batches of shot chunks, for AudioNet and KeyNet; each chunk heard as delivered or
+    through one of its shot's augmented recordings, at random."""
     mpf, window, silence = data.features.mels_per_frame, data.features.window, silence_column(data)
     slopes = [slope_targets(s) for s in shots]  # once, not per chunk and epoch
 
@@ -248,15 +251,10 @@ def chunk_batches(
         cut = chunks(shots, config.chunk_frames, rng)
         order = rng.permutation(len(cut))
         for start in range(0, len(order), config.chunks_per_batch):
-            yield collate(
-                shots,
-                [cut[i] for i in order[start : start + config.chunks_per_batch]],
-                mpf,
-                window,
-                silence,
-                slopes,
-                latents,
-            )
+            picked = [cut[i] for i in order[start : start + config.chunks_per_batch]]
+            sources = [[shots[c.shot].windows, *shots[c.shot].heard] for c in picked]
+            heard = [options[int(rng.integers(len(options)))] for options in sources]
+            yield collate(shots, picked, mpf, window, silence, slopes, latents=latents, heard=heard)
 
     return batches
 

@@ -48,7 +48,14 @@ class RegionResult:
 @task(name="features", cache_policy=NO_CACHE)
 def features(root: str, rig: Character, region: str, settings: Settings) -> RegionData:
     return load_region(
-        ProjectPaths.at(root), rig, region, settings.features, settings.train.val_share, feature_cache(root)
+        ProjectPaths.at(root),
+        rig,
+        region,
+        settings.features,
+        settings.train.val_share,
+        feature_cache(root),
+        augment=settings.augment,
+        seed=settings.train.seed,
     )
 
 

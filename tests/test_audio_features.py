@@ -12,6 +12,7 @@ from a2r.audio import (
     FeatureConfig,
     MelStats,
     frame_windows,
+    line_level,
     log_mel,
     mel_filters,
     shot_features,
@@ -53,8 +54,10 @@ def test_windows_outside_the_audio_are_silence(tmp_path):
     click_track(wav, 16000, 0.5, 0.2)
     windows = shot_features(wav, 24.0, config, filters=mel_filters(24.0, config), n_frames=24)
     half = config.window // 2
-    assert (windows[:, : half - 2] == SILENCE_DB).all()  # before the audio starts
-    assert (windows[:, -5:] == SILENCE_DB).all()  # a second of frames, half a second of audio
+    assert (windows[:, : half - 2] == config.silence).all()  # before the audio starts
+    assert (windows[:, -5:] == config.silence).all()  # a second of frames, half a second of audio
+    assert config.silence == -config.floor_db
+    assert FeatureConfig(level="absolute").silence == SILENCE_DB
 
 
 def test_cache_computes_once_and_refuses_changed_audio(tmp_path):
@@ -148,4 +151,74 @@ def test_a_file_and_its_decoded_samples_give_the_same_windows(tmp_path):
         shot_features(wav, 24.0, config, filters=filters, stats=stats), stats.apply(from_file)
     )
     mel = log_mel(load_audio(wav, sample_rate=config.rate(24.0)).samples, config.hop(24.0), config, filters)
-    np.testing.assert_array_equal(frame_windows(mel, 24.0, config, n_frames=32), from_file)
+    np.testing.assert_array_equal(frame_windows(line_level(mel, config), 24.0, config, n_frames=32), from_file)
+
+
+def speech_like(rate: int, seconds: float, seed: int = 0) -> np.ndarray:
+    """Bursts of harmonic sound with pauses between them, at about -20 dBFS."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(rate * seconds)) / rate
+    voiced = sum(np.sin(2 * np.pi * 140 * k * t + rng.uniform(0, 6)) / k for k in range(1, 20))
+    envelope = (np.sin(2 * np.pi * 1.5 * t) > -0.2).astype(float)
+    return (0.05 * voiced * envelope).astype(np.float32)
+
+
+def test_line_level_features_do_not_depend_on_the_recording_level():
+    """The same words 20 dB quieter or 6 dB louder give the same features; as recorded, they do not."""
+    from a2r.augment import gain
+
+    config = FeatureConfig()
+    filters = mel_filters(24.0, config)
+    samples = speech_like(config.rate(24.0), 3.0)
+    hop = config.hop(24.0)
+
+    def features(x: np.ndarray, level: str) -> np.ndarray:
+        chosen = FeatureConfig(level=level)
+        return line_level(log_mel(x, hop, chosen, filters), chosen)
+
+    for db in (-20.0, 6.0):
+        louder = gain(samples, db)
+        assert np.abs(features(louder, "line") - features(samples, "line")).max() < 0.05
+        recorded, original = features(louder, "absolute"), features(samples, "absolute")
+        heard = original > -60  # the speech, above the floor of digital silence
+        assert np.median(recorded[heard] - original[heard]) == pytest.approx(db, abs=0.1)
+    relative = features(samples, "line")
+    assert relative.min() >= -config.floor_db and np.percentile(relative.max(axis=0), 90) < 0
+
+
+def test_warped_filters_move_every_band_by_the_factor():
+    from a2r.audio import warped_filters
+
+    config = FeatureConfig()
+    filters = mel_filters(24.0, config)
+    for factor in (0.9, 1.1):
+        warped = warped_filters(filters, factor)
+        assert warped.shape == filters.shape
+        peaks, moved = filters.argmax(axis=1), warped.argmax(axis=1)
+        inside = factor * peaks < filters.shape[1] - 2
+        assert np.all(np.abs(moved[inside] - factor * peaks[inside]) <= 1.5)
+    assert np.allclose(warped_filters(filters, 1.0), filters)
+
+
+def test_cache_keeps_each_recording_chain_apart(tmp_path):
+    """A chain is heard once and read back; another chain, or none, is another spectrogram."""
+    from a2r.augment import Chain
+
+    config = FeatureConfig()
+    wav = tmp_path / "line.wav"
+    sf.write(wav, speech_like(22050, 2.0), 22050, subtype="PCM_16")
+    sha = load_audio(wav, sample_rate=None).info.sha256
+    cache, filters = FeatureCache(tmp_path / "features"), mel_filters(24.0, config)
+    drawn = []
+
+    def noisy(audio):
+        drawn.append(audio.sample_rate)
+        return Chain(hiss_dbfs=-30.0, seed=1)
+
+    heard = cache.spectrogram(wav, sha, 24.0, config, filters, chain=("hiss -30", noisy))
+    again = cache.spectrogram(wav, sha, 24.0, config, filters, chain=("hiss -30", noisy))
+    clean = cache.spectrogram(wav, sha, 24.0, config, filters)
+    assert drawn == [22050]  # drawn once, for the decoded delivery; then read back
+    assert np.array_equal(heard, again)
+    assert np.abs(heard - clean).mean() > 1.0  # the hiss fills the pauses
+    assert len(list((tmp_path / "features").glob("*.npy"))) == 2
