@@ -210,6 +210,9 @@ METRIC_ROWS = (
     ("baseline_reduce_density_ratio", "  baseline: key reduction", "{:.2f}"),
     ("emotion_accuracy", "emotion accuracy", "{:.0%}"),
     ("bilabial_closure", "bilabials closed", "{:.0%}"),
+    ("speech_pause_motion_ratio", "motion speech / pauses (keys)", "{:.1f}"),
+    ("speech_pause_motion_ratio_animator", "  the animator's", "{:.1f}"),
+    ("pause_rmse", "value rmse in pauses", "{:.4f}"),
     ("n_test_frames", "held-out frames", "{:,}"),
     ("train_seconds", "training seconds", "{:.0f}"),
 )
