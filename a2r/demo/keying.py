@@ -2,8 +2,8 @@
 
 ``segments`` turns timed phones into ``Segment`` records in frames (sorted, clipped to the shot,
 gaps and edges filled with silence); a track is a list of ``TrackKey``; ``Shot`` carries the
-style, the emotion weights, the random generator and the per-phone mouth leads through one
-``animate`` call. ``clip_channels`` keeps channel values inside their ranges.
+style, the emotion weights, the random generator, the per-phone mouth leads and the pauses that end
+in a breath through one ``animate`` call. ``clip_channels`` keeps channel values inside their ranges.
 """
 
 from __future__ import annotations
@@ -76,6 +76,8 @@ class Shot:
     jaw_leads: list[int] = field(default_factory=list)
     speech_offset: dict[str, float] = field(default_factory=dict)
     """The emotion's constant mouth offsets while talking (not scaled by jitter or settling)."""
+    breaths: set[int] = field(default_factory=set)
+    """Segments (pauses) whose held pose ends a little open: every mouth track keys the same ones."""
 
     def scale_shape(self, values: Mapping[str, float], factor: float, keep: Iterable[str] = ()) -> dict[str, float]:
         """A mouth shape scaled by ``factor`` around the emotion's offsets (``keep`` untouched)."""

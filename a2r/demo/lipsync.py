@@ -21,9 +21,14 @@ mouth track (``jaw``, ``lips`` or ``tongue``) from those shapes, the way a lip-s
   such as F/V/W, then stressed vowels, vowels, other consonants); keys always keep the order
   of their phones.
 - **Holds.** Long vowels get two keys of nearly equal value (the shape settles a few percent):
-  a hold, then the release into the next shape. Long pauses rest the mouth, then part the lips
-  a few frames before the next phrase; a mouth shape far from the next key is held until 3-4
-  frames before it instead of drifting. Diphthongs (AY, AW, OY, EY, OW) key their off-glide.
+  a hold, then the release into the next shape. A mouth shape far from the next key is held
+  until 3-4 frames before it instead of drifting. Diphthongs (AY, AW, OY, EY, OW) key their
+  off-glide.
+- **Pauses.** In a silence of at least ``pause_s`` the mouth settles, 2-4 frames after the sound
+  stops, into a rest pose or (``pause_closed_share`` of pauses) lips together, and holds it with a
+  second key of the same value on flat tangents until the next phrase's anticipation, as an
+  animator keys a pause: nothing moves in between. A few long pauses end their hold a little open
+  (``BREATH_POSE``), the breath before the next phrase.
 - **Tongue.** The tip goes up for T/D/N/L/TH/DH (and CH/JH), out between the teeth for TH/DH,
   down for K/G/NG, and back to rest on the next phone that does not need it.
 """
@@ -41,6 +46,7 @@ from a2r.demo.phonetics import BILABIALS, DOMINANCE, OFFGLIDES, TIP_UP, VISEMES
 from a2r.demo.style import (
     ARTICULATION,
     BREATH_POSE,
+    CLOSED_POSE,
     JAW_AMPLITUDE,
     JAW_CHANNELS,
     LIP_CHANNELS,
@@ -98,10 +104,15 @@ def speech_poses(segs: list[Segment], shot: Shot) -> list[dict[str, float]]:
     jaw_amp = shot.blend(JAW_AMPLITUDE) * shot.style.jaw_amplitude
     artic = shot.blend(ARTICULATION)
     mouth = JAW_CHANNELS + LIP_CHANNELS + TONGUE_CHANNELS
+    style, rng = shot.style, shot.rng
     poses = []
     for i, s in enumerate(segs):
         if s.silent:
-            poses.append(clip_channels({ch: rest.get(ch, 0.0) for ch in mouth}))
+            # drawn here, once per pause, so that jaw, lips and tongue hold the same pose
+            pose = {**rest, **CLOSED_POSE} if _is_pause(s, shot) and rng.random() < style.pause_closed_share else rest
+            if s.dur >= style.pause_breath_s * fps and rng.random() < style.pause_breath_share:
+                shot.breaths.add(i)
+            poses.append(clip_channels({ch: pose.get(ch, 0.0) for ch in mouth}))
             continue
         if s.vowel:
             own = vowel_pose[i]
@@ -173,47 +184,14 @@ def _inside(seg: Segment, shot: Shot) -> tuple[int, int]:
 def _speech_candidates(track: str, segs: list[Segment], poses: list[dict[str, float]], shot: Shot) -> list[_Cand]:
     style, channels = shot.style, TRACKS[track]
     leads = shot.lips_leads if track == "lips" else shot.jaw_leads
-    gap = {"jaw": style.jaw_key_gap, "lips": style.lips_key_gap, "tongue": style.tongue_key_gap}[track]
     hold_frames = max(5.0, style.hold_seconds * shot.fps)
-    long_pause = 0.45 * shot.fps
     cands: list[_Cand] = []
     for i, s in enumerate(segs):
         values = {ch: poses[i][ch] for ch in channels}
         lead = leads[i]
         pref = round(s.on - lead)
         if s.silent:
-            if s.on > shot.start and (s.dur >= 3 or s.off >= shot.end):  # the mouth settles after the sound stops
-                settle = int(shot.rng.integers(1, 4))
-                rest = _Cand(
-                    round(s.on + settle),
-                    math.floor(s.on),
-                    max(math.floor(s.on), math.ceil(s.off) - 1),
-                    55 + min(s.dur, 10),
-                    values,
-                    "rest",
-                    i,
-                )
-                cands.append(rest)
-            if s.dur >= long_pause and s.off < shot.end:  # rest, then part the lips before the phrase
-                breath = {**values, **{ch: values[ch] + BREATH_POSE.get(ch, 0.0) for ch in channels}}
-                if "lips_close" in breath:
-                    breath["lips_close"] = 0.0
-                back = int(shot.rng.integers(3, 6))
-                cands.append(
-                    _Cand(
-                        round(s.off - lead - back),
-                        math.ceil(s.on) + gap,
-                        math.floor(s.off) - 1,
-                        50,
-                        clip_channels(breath),
-                        "breath",
-                        i,
-                    )
-                )
-            if s.dur >= 2.2 * shot.fps:  # a long pause still breathes: a small moving hold
-                drift = {ch: v + (0.02 if ch == "jaw_open" else 0.0) for ch, v in values.items()}
-                mid = round(0.5 * (s.on + s.off))
-                cands.append(_Cand(mid, mid - 6, mid + 6, 30, clip_channels(drift), "idle", i))
+            cands.extend(_pause_candidates(i, segs, values, leads, shot))
             continue
         if s.base in BILABIALS and track != "tongue":
             lo, hi = _inside(s, shot)
@@ -277,6 +255,33 @@ def _speech_candidates(track: str, segs: list[Segment], poses: list[dict[str, fl
             continue  # the jaw closes once per consonant cluster
         priority = (80 if track == "lips" and dom >= 0.9 else 20 + 30 * dom) + min(s.dur, 6)
         cands.append(_Cand(pref, *window, priority, _jitter(values, shot), "speech", i, lead=lead))
+    return cands
+
+
+def _is_pause(seg: Segment, shot: Shot) -> bool:
+    return seg.silent and seg.dur >= shot.style.pause_s * shot.fps
+
+
+def _pause_candidates(
+    i: int, segs: list[Segment], values: dict[str, float], leads: list[int], shot: Shot
+) -> list[_Cand]:
+    """The mouth in silence ``i``: it settles into the silence's pose a few frames after the sound
+    stops and, in a pause, holds that pose (a second key) until the next phrase's anticipation."""
+    s, style, rng = segs[i], shot.style, shot.rng
+    pause = _is_pause(s, shot)
+    cands = []
+    held_from = shot.start  # the shot's first key holds a lead-in's pose
+    if s.on > shot.start and (s.dur >= 3 or s.off >= shot.end):
+        lo, hi = style.pause_settle_frames if pause else (1, 3)
+        held_from = round(s.on + int(rng.integers(lo, hi + 1)))
+        window = (math.floor(s.on), max(math.floor(s.on), math.ceil(s.off) - 1))
+        cands.append(_Cand(held_from, *window, 55 + min(s.dur, 10), values, "rest", i))
+    if pause and s.off < shot.end and i + 1 < len(segs):
+        lo, hi = style.pause_anticipation_frames
+        until = round(s.off - leads[i + 1]) - int(rng.integers(lo, hi + 1))
+        if until - held_from >= 2:
+            held = {ch: v + BREATH_POSE.get(ch, 0.0) for ch, v in values.items()} if i in shot.breaths else values
+            cands.append(_Cand(until, held_from + 2, until, 50, clip_channels(held), "held", i))
     return cands
 
 
@@ -412,9 +417,9 @@ def speech_track(track: str, segs: list[Segment], poses: list[dict[str, float]],
             settle = 1.0 - float(shot.rng.uniform(*style.hold_settle))
             key.hold_start = True
             extra.append(TrackKey(h, shot.scale_shape(key.values, settle, keep=("lips_close",)), "hold", hold_end=True))
-    # rest -> breath across a long pause is a hold too
+    # a pause's pose is held: flat from where the mouth settles to where it lets go (or the shot ends)
     for a, b in zip(keys[:-1], keys[1:]):
-        if a.kind in ("rest", "boundary") and b.kind == "breath":
+        if (a.kind in ("rest", "boundary") and b.kind == "held") or (a.kind == "rest" and b.frame == shot.end):
             a.hold_start, b.hold_end = True, True
     keys = sorted(keys + extra, key=lambda k: k.frame)
     _blend_merged(track, keys, segs, poses, shot)
@@ -453,7 +458,7 @@ def _blend_merged(
         key = keys[nearest]
         if (
             key.closure
-            or key.kind in ("boundary", "rest", "breath")
+            or key.kind in ("boundary", "rest", "held")
             or key.hold_start
             or key.hold_end
             or abs(key.frame - centre) > 3

@@ -1,10 +1,19 @@
 """The demo show: characters, their dialogue and its animation, delivered like real shots.
 
 Each character speaks six emotion sequences (neutral, happy, sad, angry, surprised, fearful) cut
-into lines, like the paper's data set, plus a few held-out pick-up lines marked ``holdout`` that
-training never sees. Every line becomes a delivery folder exactly as a wrangler would hand it
-over: ``audio.wav`` (espeak-ng), the animator's curves (``.anim`` for mira, ``.ma`` for bolt),
-``shot.yaml`` and ``phones.json``. The same seed gives byte-identical deliveries.
+into lines, like the paper's data set, plus held-out pick-up lines marked ``holdout`` that
+training never sees. A line (:mod:`a2r.demo.script`) is one to four phrases, each spoken by
+espeak-ng on its own and joined with pauses of 0.2-1.5 s (some with a breath) and room tone
+before and after: 2-15 s, most 3-9 s. Lines are recorded in sessions: each is one of the
+character's actor's voice variants (``CAST``) with that day's pitch and pace, in one booth whose
+room, microphone and recorder every shot of the session goes through (:mod:`a2r.demo.recording`),
+delivered at 16, 44.1 or 48 kHz. ``UNSEEN_VOICES`` are espeak voices no character speaks with.
+
+Every line becomes a delivery folder exactly as a wrangler would hand it over: ``audio.wav``,
+the animator's curves (``.anim`` for mira, ``.ma`` for bolt), ``shot.yaml`` and ``phones.json``.
+Every line has its own random streams, from the seed, the character and the line's place in the
+script, so :func:`render_line` gives any one line alone, as delivered or in another voice. The
+same seed gives byte-identical deliveries.
 """
 
 from __future__ import annotations
@@ -19,81 +28,150 @@ import soundfile as sf
 import yaml
 
 from a2r.atomic import atomic_path, write_text_atomic
+from a2r.augment import Chain, speech_level
 from a2r.curves import Clip
 from a2r.demo.animator import animate, stats
-from a2r.demo.sentences import sentences
-from a2r.demo.speech import Utterance, prosody_for, synthesize
+from a2r.demo.recording import RATES, record, shot_chain
+from a2r.demo.script import Line, plan_lines
+from a2r.demo.speech import SAMPLE_RATE, Utterance, breath, join, synthesize
 from a2r.demo.style import EMOTIONS
 from a2r.formats import write_curves
 from a2r.phones import PHONES_FORMAT
 from a2r.rig import Character
 
-WORDS_PER_SECOND = 3.0  # measured on generated lines across the six emotions' prosody
+__all__ = [
+    "CAST",
+    "SIZES",
+    "UNSEEN_VOICES",
+    "CastMember",
+    "CharacterShow",
+    "Line",
+    "RenderedLine",
+    "generate_show",
+    "lines_in_show",
+    "recording_chain",
+    "render_line",
+    "show_lines",
+]
 
 
 @dataclass(frozen=True)
 class CastMember:
-    """How one demo character is delivered: voice, curves format, first frame."""
+    """How one demo character is delivered: its actor's voice variants, curves format, first frame."""
 
     character: str
-    voice: str
+    voices: tuple[str, ...]
     curves_format: str
     start_frame: int
 
 
 CAST = (
-    CastMember("mira", voice="en-us+f3", curves_format="anim", start_frame=1),
-    CastMember("bolt", voice="en+m3", curves_format="ma", start_frame=1001),
+    CastMember("mira", voices=("en-us+f1", "en-us+f2", "en-us+f3", "en-us+f4"), curves_format="anim", start_frame=1),
+    CastMember("bolt", voices=("en+m1", "en+m3", "en+m6", "en+m7"), curves_format="ma", start_frame=1001),
 )
+
+#: espeak voices no character trains on (other variants, both genders, other accents): for benches
+#: of how the nets hear a voice they never met.
+UNSEEN_VOICES = ("en-us+m2", "en-gb-scotland+m4", "en-gb-x-rp+f5", "en-029+f5", "en-us-nyc+m5")
 
 # Seconds of dialogue per emotion sequence and number of held-out pick-up lines, per size.
 SIZES: dict[str, tuple[float, int]] = {
-    "small": (22.0, 12),  # about 3,500 frames per character at 24 fps; two pick-ups per emotion
-    "paper": (75.0, 12),  # about 10,000 frames per character at 24 fps, as in the paper
+    "small": (13.0, 12),  # about 3,400 frames per character at 24 fps; two pick-ups per emotion
+    "paper": (57.0, 12),  # about 9,800 frames per character at 24 fps, as in the paper
 }
 
+# A line's length in samples at espeak's rate is a multiple of this, so that it is a whole number of
+# samples at every delivery rate and its phones end with its audio.
+DELIVERY_GRAIN = math.lcm(*(SAMPLE_RATE // math.gcd(SAMPLE_RATE, rate) for rate in RATES))
+BREATH_S = (0.2, 0.45)
+BREATH_UNDER_SPEECH_DB = (15.0, 25.0)
+BREATH_CLEAR_S = (0.03, 0.1)  # a breath ends this long before the phrase it is taken for
+# What each of a line's random streams is for: [seed, character, LINE_STREAMS, line index, purpose].
+LINE_STREAMS = 2
+BREATHS, CHAIN, ANIMATION = range(3)
 
-@dataclass(frozen=True)
-class Line:
-    """One delivered shot: its id, text, emotion and whether training may use it."""
 
-    shot_id: str
-    text: str
-    emotion: str
-    holdout: bool
+def show_lines(size: str, seed: int, member_index: int, seconds_per_emotion: float | None = None) -> list[Line]:
+    """The script of character ``CAST[member_index]`` in the show of ``size`` and ``seed``, its pick-ups last."""
+    if size not in SIZES:
+        raise ValueError(f"unknown size {size!r}; expected one of {', '.join(SIZES)}")
+    default_seconds, pickups = SIZES[size]
+    # One stream per character and purpose, so that one character's script never shifts another's.
+    rng = np.random.default_rng([seed, member_index, 0])
+    return plan_lines(rng, CAST[member_index].voices, seconds_per_emotion or default_seconds, pickups)
 
 
-def plan_lines(rng: np.random.Generator, seconds_per_emotion: float, pickups: int) -> list[Line]:
-    """Dialogue for one character: lines per emotion until the sequence is long enough, then pick-ups.
+def _line_rng(seed: int, member: CastMember, line: Line, purpose: int) -> np.random.Generator:
+    return np.random.default_rng([seed, CAST.index(member), LINE_STREAMS, line.index, purpose])
 
-    Sized by words (espeak speaks about WORDS_PER_SECOND of these lines), without synthesising.
+
+def recording_chain(line: Line, member: CastMember, seed: int) -> Chain:
+    """The recording chain the show delivers ``line`` through: its session's booth, the shot's level and floor."""
+    return shot_chain(line.session.booth, _line_rng(seed, member, line, CHAIN))
+
+
+@dataclass(frozen=True, eq=False)
+class RenderedLine:
+    """A line as spoken, recorded and animated: the delivered samples, phones ((start, end, phone) in
+    seconds) and keys, and the duration the phones and the clip cover."""
+
+    samples: np.ndarray
+    sample_rate: int
+    phones: tuple[tuple[float, float, str], ...]
+    clip: Clip
+    duration_s: float
+
+
+def _breathe(spoken: Utterance, pauses: list[range], breaths: tuple[bool, ...], rng: np.random.Generator) -> np.ndarray:
+    """The line's samples with an inhale late in each pause that holds a breath."""
+    rate = spoken.sample_rate
+    out = np.array(spoken.samples)
+    level = speech_level(spoken.samples, rate)
+    for pause, breathes in zip(pauses, breaths):
+        room = len(pause) / rate - BREATH_CLEAR_S[1]
+        if not breathes or room < BREATH_S[0]:
+            continue
+        n = round(min(float(rng.uniform(*BREATH_S)), room) * rate)
+        end = pause.stop - round(float(rng.uniform(*BREATH_CLEAR_S)) * rate)
+        out[end - n : end] += breath(n, rate, level - float(rng.uniform(*BREATH_UNDER_SPEECH_DB)), rng)
+    return out
+
+
+def render_line(
+    line: Line, member: CastMember, character: Character, seed: int, voice: str | None = None, chain: bool = True
+) -> RenderedLine:
+    """``line`` spoken, recorded and animated: exactly what the show delivers when ``voice`` is None.
+
+    With an espeak ``voice``, the same performance (phrases, pauses, breaths, prosody, emotion) in
+    that voice, animated by the same animator from that voice's phones; ``chain`` False leaves out
+    the recording chain (the clean line at espeak's rate, silent around the speech).
     """
-    lines = []
-    for emotion in EMOTIONS:
-        words, index = 0.0, 0
-        while words / WORDS_PER_SECOND < seconds_per_emotion:
-            [text] = sentences(rng, 1)
-            index += 1
-            lines.append(Line(f"{emotion}_{index * 10:03d}", text, emotion, holdout=False))
-            words += len(text.split())
-    for index in range(pickups):
-        [text] = sentences(rng, 1)
-        lines.append(Line(f"pickup_{index + 1:02d}", text, EMOTIONS[index % len(EMOTIONS)], holdout=True))
-    return lines
+    parts = [synthesize(text, voice or line.session.voice, line.prosody) for text in line.phrases]
+    spoken, silences = join(parts, line.gaps_s, DELIVERY_GRAIN)
+    samples = _breathe(spoken, silences[1:-1], line.breaths, _line_rng(seed, member, line, BREATHS))
+    rate = spoken.sample_rate
+    if chain:
+        samples, rate = record(recording_chain(line, member, seed), samples, rate)
+    weights = {e: float(e == line.emotion) for e in EMOTIONS}
+    n_frames = max(2, math.ceil(spoken.duration_s * character.fps))
+    rng = _line_rng(seed, member, line, ANIMATION)
+    clip = animate(spoken.phones, weights, character, character.fps, member.start_frame, n_frames, rng)
+    phones = tuple((p.start, p.end, p.phone) for p in spoken.phones)
+    return RenderedLine(samples, rate, phones, clip, spoken.duration_s)
 
 
-def write_delivery(folder: Path, line: Line, utterance: Utterance, clip: Clip, member: CastMember) -> None:
+def write_delivery(folder: Path, line: Line, rendered: RenderedLine, member: CastMember) -> None:
     """One shot folder: audio, curves, shot.yaml and phones.json, each written atomically."""
     folder.mkdir(parents=True, exist_ok=True)
     with atomic_path(folder / "audio.wav") as tmp:
-        sf.write(tmp, utterance.samples, utterance.sample_rate, subtype="PCM_16", format="WAV")
-    write_curves(clip, folder / f"curves.{member.curves_format}")
+        sf.write(tmp, rendered.samples, rendered.sample_rate, subtype="PCM_16", format="WAV")
+    write_curves(rendered.clip, folder / f"curves.{member.curves_format}")
     spec = {"emotion": line.emotion, "start_frame": member.start_frame, "holdout": line.holdout}
     write_text_atomic(folder / "shot.yaml", yaml.safe_dump(spec, sort_keys=False))
     phones = {
         "format": PHONES_FORMAT,
         "text": line.text,
-        "phones": [{"start": p.start, "end": p.end, "phone": p.phone} for p in utterance.phones],
+        "phones": [{"start": start, "end": end, "phone": phone} for start, end, phone in rendered.phones],
     }
     write_text_atomic(folder / "phones.json", json.dumps(phones, indent=1) + "\n")
 
@@ -111,30 +189,27 @@ class CharacterShow:
 
 
 def generate_character(
-    out: Path, member: CastMember, character: Character, lines: list[Line], rng: np.random.Generator, on_line=None
-) -> tuple[CharacterShow, list[tuple[Utterance, Clip, Line]]]:
-    """Synthesise, animate and deliver every line of one character."""
+    out: Path, member: CastMember, character: Character, lines: list[Line], seed: int, on_line=None
+) -> tuple[CharacterShow, list[tuple[RenderedLine, Line]]]:
+    """Speak, record, animate and deliver every line of one character."""
     made = []
-    frames = 0
     for line in lines:
-        weights = {e: float(e == line.emotion) for e in EMOTIONS}
-        utterance = synthesize(line.text, member.voice, prosody_for(weights))
-        n_frames = max(2, math.ceil(utterance.duration_s * character.fps))
-        clip = animate(utterance.phones, weights, character, character.fps, member.start_frame, n_frames, rng)
-        write_delivery(out / member.character / line.shot_id, line, utterance, clip, member)
-        made.append((utterance, clip, line))
-        frames += n_frames
+        rendered = render_line(line, member, character, seed)
+        write_delivery(out / member.character / line.shot_id, line, rendered, member)
+        made.append((rendered, line))
         if on_line is not None:
             on_line(line)
+    frames = sum(r.clip.frame_range[1] - r.clip.frame_range[0] + 1 for r, _ in made)
     summary = stats_over(made, character)
-    show = CharacterShow(member.character, len(lines), sum(line.holdout for line in lines), frames, summary)
+    show = CharacterShow(member.character, len(lines), sum(line.holdout for line in lines), int(frames), summary)
     return show, made
 
 
-def stats_over(made: list[tuple[Utterance, Clip, Line]], character: Character) -> dict:
+def stats_over(made: list[tuple[RenderedLine, Line]], character: Character) -> dict:
     """The animator's statistics over all shots of a character (means of the per-shot figures)."""
-    per_shot = [stats(clip, u.phones, character, character.fps) for u, clip, _ in made]
+    per_shot = [stats(r.clip, r.phones, character, character.fps) for r, _ in made]
     keys = [v for s in per_shot for v in s["keys_per_second"].values()]
+    long = [s["blinks"] > 0 for (r, _), s in zip(made, per_shot) if r.duration_s > 4]
     return {
         "keys_per_second_median": float(np.median(keys)),
         "keys_per_second_max": float(np.max(keys)),
@@ -142,28 +217,30 @@ def stats_over(made: list[tuple[Utterance, Clip, Line]], character: Character) -
         "mean_lead_frames": float(
             np.mean([s["mean_lead_frames"] for s in per_shot if not math.isnan(s["mean_lead_frames"])])
         ),
-        "shots_over_4s_with_blinks": float(
-            np.mean([s["blinks"] > 0 for (u, _, _), s in zip(made, per_shot) if u.duration_s > 4])
-        )
-        if any(u.duration_s > 4 for u, _, _ in made)
-        else 1.0,
+        "shots_over_4s_with_blinks": float(np.mean(long)) if long else 1.0,
     }
 
 
 PICTURED = ("jaw_open", "lips_close", "smile_L", "tongue_tip_up", "brow_raise_L", "lid_close_L")
 
 
-def picture(path: Path, member: CastMember, character: Character, utterance: Utterance, clip: Clip) -> None:
+def picture(path: Path, member: CastMember, character: Character, rendered: RenderedLine, text: str) -> None:
     """A PNG of one line: waveform, phones, and the keyed curves of the main face channels."""
     from a2r.demo.rigs import RIGS
     from a2r.plots import plot_performance
 
     rig = RIGS[member.character]
     controllers = [rig[channel].controller for channel in PICTURED if channel in rig]
-    phones = [(p.start, p.end, p.phone) for p in utterance.phones]
-    title = f"{member.character}: \u201c{utterance.text}\u201d ({character.fps:g} fps, {member.curves_format})"
+    title = f"{member.character}: \u201c{text}\u201d ({character.fps:g} fps, {member.curves_format})"
     plot_performance(
-        utterance.samples, utterance.sample_rate, phones, clip, controllers, member.start_frame, path, title
+        rendered.samples,
+        rendered.sample_rate,
+        list(rendered.phones),
+        rendered.clip,
+        controllers,
+        member.start_frame,
+        path,
+        title,
     )
 
 
@@ -177,27 +254,19 @@ def generate_show(
     on_line=None,
 ) -> list[CharacterShow]:
     """Deliver the whole show under ``out/<character>/<shot>/``; one PNG per character in ``pictures``."""
-    if size not in SIZES:
-        raise ValueError(f"unknown size {size!r}; expected one of {', '.join(SIZES)}")
-    default_seconds, pickups = SIZES[size]
     shows = []
     for index, member in enumerate(CAST):
         character = registry[member.character]
-        # One stream per character and purpose, so adding a line to one never shifts another.
-        lines = plan_lines(np.random.default_rng([seed, index, 0]), seconds_per_emotion or default_seconds, pickups)
-        show, made = generate_character(out, member, character, lines, np.random.default_rng([seed, index, 1]), on_line)
+        lines = show_lines(size, seed, index, seconds_per_emotion)
+        show, made = generate_character(out, member, character, lines, seed, on_line)
         if pictures is not None:
-            utterance, clip, _ = max(made[:8], key=lambda m: m[0].duration_s)
+            rendered, line = max(made[:8], key=lambda m: m[0].duration_s)
             show.picture = pictures / f"{member.character}.png"
-            picture(show.picture, member, character, utterance, clip)
+            picture(show.picture, member, character, rendered, line.text)
         shows.append(show)
     return shows
 
 
 def lines_in_show(size: str, seed: int, seconds_per_emotion: float | None = None) -> int:
     """How many lines (shots) a show will have, for progress bars."""
-    default_seconds, pickups = SIZES[size]
-    return sum(
-        len(plan_lines(np.random.default_rng([seed, i, 0]), seconds_per_emotion or default_seconds, pickups))
-        for i in range(len(CAST))
-    )
+    return sum(len(show_lines(size, seed, i, seconds_per_emotion)) for i in range(len(CAST)))

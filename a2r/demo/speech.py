@@ -11,13 +11,17 @@ vowels (:func:`to_arpabet`); a mnemonic without a mapping raises :class:`ValueEr
 
 Each utterance is synthesised by a freshly loaded, seeded instance of the library (see
 :mod:`a2r.demo.espeak`), so the same text, voice and prosody always give identical samples.
+A line of several phrases is spoken phrase by phrase and joined with the pauses between them
+(:func:`join`); :func:`breath` is the inhale an actor takes in a pause.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
+from scipy import signal
 
 from a2r.demo import espeak
 from a2r.demo.espeak import SAMPLE_RATE, espeak_info
@@ -30,8 +34,10 @@ __all__ = [
     "Prosody",
     "SAMPLE_RATE",
     "Utterance",
+    "breath",
     "espeak_info",
     "espeak_phonemes",
+    "join",
     "prosody_for",
     "synthesize",
     "to_arpabet",
@@ -405,3 +411,62 @@ def synthesize(text: str, voice: str = "en-us", prosody: Prosody = Prosody()) ->
     sr = SAMPLE_RATE
     phones = tuple(Phone(start=s / sr, end=e / sr, phone=p) for s, e, p in _timed_phones(events, len(raw)))
     return Utterance(samples=samples, sample_rate=sr, phones=phones, text=text, voice=voice)
+
+
+def join(parts: Sequence[Utterance], gaps_s: Sequence[float], grain: int = 1) -> tuple[Utterance, list[range]]:
+    """Phrases spoken one after the other with silence around them, as one line.
+
+    ``gaps_s`` has one more entry than ``parts``: the silence before the first phrase, those
+    between phrases, and the one after the last. Each phrase is cut to its speech (its first to its
+    last phone that is not SIL); whatever sound outlasts its last phone decays into the silence
+    after it. The silences are SIL phones, so the phones still tile the line; the last one is
+    lengthened so that the line's length is a multiple of ``grain`` samples. Returns the line and
+    each silence's samples.
+    """
+    if len(gaps_s) != len(parts) + 1 or not parts:
+        raise ValueError(f"{len(parts)} phrase(s) need {len(parts) + 1} gaps, got {len(gaps_s)}")
+    rate = parts[0].sample_rate
+    cuts = []
+    for part in parts:
+        spoken = [p for p in part.phones if p.phone != "SIL"]
+        if not spoken:
+            raise ValueError(f"nothing spoken in {part.text!r}")
+        cuts.append((round(spoken[0].start * rate), round(spoken[-1].end * rate)))
+    gaps = [round(g * rate) for g in gaps_s]
+    spoken_samples = sum(end - start for start, end in cuts)
+    gaps[-1] += -(sum(gaps) + spoken_samples) % grain
+    samples = np.zeros(sum(gaps) + spoken_samples, dtype=np.float32)
+    phones: list[Phone] = []
+    silences: list[range] = []
+    at = 0
+    for part, (start, end), gap in zip(parts, cuts, gaps):
+        silences.append(range(at, at + gap))
+        if gap:
+            phones.append(Phone(at / rate, (at + gap) / rate, "SIL"))
+        at += gap
+        sound = part.samples[start : start + len(samples) - at]
+        samples[at : at + len(sound)] += sound
+        shift = (at - start) / rate
+        for p in part.phones:
+            lo, hi = max(p.start, start / rate), min(p.end, end / rate)
+            if hi > lo:
+                phones.append(Phone(lo + shift, hi + shift, p.phone))
+        at += end - start
+    silences.append(range(at, len(samples)))
+    phones.append(Phone(at / rate, len(samples) / rate, "SIL"))
+    samples.setflags(write=False)
+    line = Utterance(samples, rate, tuple(phones), " ".join(p.text for p in parts), parts[0].voice)
+    return line, silences
+
+
+def breath(n: int, rate: int, level_dbfs: float, rng: np.random.Generator) -> np.ndarray:
+    """(n,) an inhale at an RMS of ``level_dbfs``: noise in the band a breath hisses in, swelling and
+    fading away (a sine-squared rise to a peak somewhere in its first half, a longer fall)."""
+    low, high = rng.uniform(300.0, 700.0), min(rng.uniform(2500.0, 5000.0), 0.45 * rate)
+    sos = signal.butter(2, [low, high], btype="bandpass", fs=rate, output="sos")
+    hiss = signal.sosfilt(sos, rng.standard_normal(n))
+    t, peak = np.linspace(0.0, 1.0, n), rng.uniform(0.25, 0.5)
+    envelope = np.sin(0.5 * np.pi * np.where(t < peak, t / peak, (1.0 - t) / (1.0 - peak))) ** 2
+    shaped = hiss * envelope
+    rms = np.sqrt(np.mean(shaped**2)) if n else 1.0
+    return (shaped / max(rms, 1e-12) * 10 ** (level_dbfs / 20)).astype(np.float32)

@@ -18,6 +18,7 @@ __all__ = [
     "BLINK_RATE",
     "BREATH_POSE",
     "BROW_ACCENTS",
+    "CLOSED_POSE",
     "EMOTIONS",
     "EMOTION_POSES",
     "JAW_AMPLITUDE",
@@ -65,6 +66,17 @@ class AnimatorStyle:
     hold_until_frames: int = 9
     """Mouth keys this far apart with different shapes: the first is held until 3-4 frames before
     the second (a mouth does not drift for half a second)."""
+    pause_s: float = 0.2
+    """A silence at least this long is a pause: the mouth settles into a pose and holds it."""
+    pause_settle_frames: tuple[int, int] = (2, 3)
+    """The mouth reaches its pause pose this many frames (inclusive range) after the sound stops."""
+    pause_anticipation_frames: tuple[int, int] = (2, 3)
+    """The held pose is let go this many frames (inclusive range) before the next phrase's first key."""
+    pause_closed_share: float = 0.4
+    """Share of pauses held with the lips together (``CLOSED_POSE``) rather than at rest."""
+    pause_breath_s: float = 0.45
+    pause_breath_share: float = 0.15
+    """Share of pauses of at least ``pause_breath_s`` whose hold ends a little open (``BREATH_POSE``)."""
     hold_settle: tuple[float, float] = (0.03, 0.08)
     """The hold key's value is this share below the shape's key (nearly equal: a moving hold)."""
     jaw_amplitude: float = 1.0
@@ -157,7 +169,8 @@ BROW_ACCENTS: dict[str, dict[str, float]] = {
 }
 
 REST_POSE = {"lips_close": 0.15}  # lips lightly together, jaw shut, tongue down
-BREATH_POSE = {"jaw_open": 0.05}  # lips part just before a phrase
+CLOSED_POSE = {"lips_close": 1.0, "jaw_open": 0.0}  # a pause held with the lips pressed together
+BREATH_POSE = {"jaw_open": 0.04, "lips_close": -0.12}  # added to a pause's pose: the lips part a little
 
 
 # --- tracks -------------------------------------------------------------------------------------
