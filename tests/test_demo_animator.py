@@ -392,6 +392,51 @@ def test_long_vowels_hold_then_release(character: Character) -> None:
     assert stats(clip, phones, character, character.fps)["holds"] >= 1
 
 
+def _two_phrases(pause_s: float) -> tuple[list[TimedPhone], float, float]:
+    """ "mama, Peter" (pause) "mama, Peter", and when the pause starts and ends (seconds)."""
+    first = MAMA_PETER[:-1]
+    end = first[-1].end
+    second = [
+        TimedPhone(p.start - first[1].start + end + pause_s, p.end - first[1].start + end + pause_s, p.phone)
+        for p in MAMA_PETER[1:]
+    ]
+    return [*first, TimedPhone(end, end + pause_s, "SIL"), *second], end, end + pause_s
+
+
+def test_the_mouth_settles_into_a_pause_and_holds_it(character: Character) -> None:
+    phones, on, off = _two_phrases(1.0)
+    mouth = ("jaw_open", "lips_close", "lips_pucker", "lips_wide", "tongue_tip_up")
+    closed = set()
+    for seed in range(12):
+        clip, _ = _shot(character, phones, seed=seed, style=AnimatorStyle(pause_breath_share=0.0))
+        # settled 2-3 frames after the sound stops, held until the next phrase's lead and anticipation
+        frames = np.arange(math.floor(_frame(character, 1001, on)) + 4, math.ceil(_frame(character, 1001, off)) - 6)
+        for channel in mouth:
+            values = _read(character, clip, channel, frames)
+            assert np.ptp(values) < 1e-6, (seed, channel, values)
+        lips = float(_read(character, clip, "lips_close", frames[:1])[0])
+        assert lips == pytest.approx(1.0, abs=0.02) or lips < 0.3, lips  # lips together, or at rest
+        closed.add(lips > 0.5)
+        jaw = clip.curves[rig_map(character).primary("jaw_open").controller]
+        # the pause is one span between a key and its hold: same value, flat tangents
+        [(settle, hold)] = [
+            (a, b) for a, b in zip(jaw.keys, jaw.keys[1:]) if a.time <= frames[0] < frames[-1] <= b.time
+        ]
+        assert settle.value == hold.value and settle.out_type is Tangent.FLAT and hold.in_type is Tangent.FLAT
+    assert closed == {True, False}  # some pauses are held closed, the others at rest
+
+
+def test_a_breath_opens_a_held_pause_only_a_little(character: Character) -> None:
+    phones, on, off = _two_phrases(1.0)
+    frames = np.arange(math.floor(_frame(character, 1001, on)) + 4, math.ceil(_frame(character, 1001, off)) - 6)
+    for seed in range(4):
+        clip, _ = _shot(character, phones, seed=seed, style=AnimatorStyle(pause_breath_share=1.0))
+        jaw = _read(character, clip, "jaw_open", frames)
+        lips = _read(character, clip, "lips_close", frames)
+        assert 0.0 < jaw[-1] - jaw[0] <= 0.05 and 0.0 < lips[0] - lips[-1] <= 0.15
+        assert np.all(np.diff(jaw) >= -1e-9)  # it opens, slowly, without a bounce
+
+
 def test_visemes_shape_the_mouth(character: Character) -> None:
     phones = _line(
         [("SIL", 300), ("UW1", 250), ("SIL", 300), ("IY1", 250), ("SIL", 300), ("F", 150), ("AA1", 250), ("SIL", 400)]
@@ -510,7 +555,7 @@ def test_fear_blinks_more_than_surprise(character: Character) -> None:
         for e in ("fearful", "surprised")
     }
     assert counts["fearful"] > counts["surprised"]
-    assert 2 * 30 / 5.5 <= counts["surprised"]  # roughly every 2-5 s, a little less often when surprised
+    assert 2 * 30 / 7.5 <= counts["surprised"]  # every 2-5 s, less often when surprised (rate 0.7: 2.9-7.1 s)
 
 
 def test_brow_accents_on_stressed_syllables(character: Character) -> None:

@@ -19,8 +19,10 @@ from a2r.demo.speech import (
     Phone,
     Prosody,
     Utterance,
+    breath,
     espeak_info,
     espeak_phonemes,
+    join,
     prosody_for,
     synthesize,
     to_arpabet,
@@ -129,6 +131,40 @@ def test_pauses_become_silence():
     inner = names[1:-1]
     assert "SIL" in inner  # the sentence and comma pauses
     assert names[-1] == "SIL"
+
+
+def test_phrases_join_into_a_line_with_silences_that_are_sil_phones():
+    parts = [synthesize("Bob bought a boat."), synthesize("Maybe tomorrow, Mama!")]
+    line, silences = join(parts, (0.3, 0.8, 0.25), grain=441)
+    assert len(line.samples) % 441 == 0 and line.text == "Bob bought a boat. Maybe tomorrow, Mama!"
+    phones = line.phones
+    assert phones[0].start == 0.0 and phones[-1].end == pytest.approx(line.duration_s, abs=1e-12)
+    assert all(a.end == pytest.approx(b.start, abs=1e-12) for a, b in zip(phones[:-1], phones[1:]))
+    lead, pause, tail = (p for p in phones if p.phone == "SIL" and p.end - p.start >= 0.2)
+    assert lead.end - lead.start == pytest.approx(0.3, abs=1 / SAMPLE_RATE)
+    assert pause.end - pause.start == pytest.approx(0.8, abs=1 / SAMPLE_RATE)
+    assert 0.25 - 1 / SAMPLE_RATE <= tail.end - tail.start < 0.25 + 441 / SAMPLE_RATE
+    assert [(r.start, r.stop) for r in silences] == [
+        (round(p.start * SAMPLE_RATE), round(p.end * SAMPLE_RATE)) for p in (lead, pause, tail)
+    ]
+    assert not line.samples[silences[0].start : silences[0].stop].any()  # digital silence before the speech
+    spoken = [p.phone for p in phones if p.phone != "SIL"]
+    assert spoken == [p.phone for part in parts for p in part.phones if p.phone != "SIL"]
+    with pytest.raises(ValueError, match="need 3 gaps"):
+        join(parts, (0.3, 0.3))
+
+
+def test_a_breath_is_band_passed_noise_that_swells_and_fades():
+    n = round(0.3 * SAMPLE_RATE)
+    x = breath(n, SAMPLE_RATE, -40.0, np.random.default_rng(0))
+    assert x.shape == (n,) and x.dtype == np.float32
+    assert 20 * np.log10(np.sqrt(np.mean(x**2))) == pytest.approx(-40.0, abs=0.01)
+    edges = np.abs(x[:100]).max(), np.abs(x[-100:]).max()
+    assert max(edges) < 0.1 * np.abs(x).max()  # an envelope, not a burst
+    power = np.abs(np.fft.rfft(x)) ** 2
+    freqs = np.fft.rfftfreq(n, 1 / SAMPLE_RATE)
+    assert power[(freqs > 300) & (freqs < 5000)].sum() > 0.8 * power.sum()
+    assert np.array_equal(x, breath(n, SAMPLE_RATE, -40.0, np.random.default_rng(0)))
 
 
 def test_same_inputs_give_identical_samples():

@@ -72,7 +72,7 @@ CAST = (
 
 #: espeak voices no character trains on (other variants, both genders, other accents): for benches
 #: of how the nets hear a voice they never met.
-UNSEEN_VOICES = ("en-us+m2", "en-gb-scotland+m4", "en-gb-x-rp+f5", "en-029+f5", "en-us-nyc+m5")
+UNSEEN_VOICES = ("en-us+m2", "en-gb-scotland+m4", "en-gb-x-rp+f5", "en-029+steph", "en-us-nyc+m5")
 
 # Seconds of dialogue per emotion sequence and number of held-out pick-up lines, per size.
 SIZES: dict[str, tuple[float, int]] = {
