@@ -111,7 +111,7 @@ def test_lines_are_phrases_joined_by_pauses_with_room_tone_around(show):
     for member, line, folder in delivered(out):
         info = sf.info(folder / "audio.wav")
         phones = read_phones(folder / "phones.json")
-        assert phones[0][0] == 0.0 and all(a[1] == pytest.approx(b[0], abs=1e-12) for a, b in zip(phones, phones[1:]))
+        assert phones[0][0] == 0.0 and all(a[1] == b[0] for a, b in zip(phones, phones[1:]))
         assert phones[-1][1] == pytest.approx(info.frames / info.samplerate, abs=1e-9)  # phones end with the audio
         assert 2.0 <= info.duration <= 15.0, (line.shot_id, info.duration)
         assert 1 <= len(line.phrases) <= 4 and len(line.gaps_s) == len(line.phrases) + 1

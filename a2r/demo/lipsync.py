@@ -24,7 +24,7 @@ mouth track (``jaw``, ``lips`` or ``tongue``) from those shapes, the way a lip-s
   a hold, then the release into the next shape. A mouth shape far from the next key is held
   until 3-4 frames before it instead of drifting. Diphthongs (AY, AW, OY, EY, OW) key their
   off-glide.
-- **Pauses.** In a silence of at least ``pause_s`` the mouth settles, 2-4 frames after the sound
+- **Pauses.** In a silence of at least ``pause_s`` the mouth settles, a few frames after the sound
   stops, into a rest pose or (``pause_closed_share`` of pauses) lips together, and holds it with a
   second key of the same value on flat tangents until the next phrase's anticipation, as an
   animator keys a pause: nothing moves in between. A few long pauses end their hold a little open
@@ -275,13 +275,15 @@ def _pause_candidates(
         lo, hi = style.pause_settle_frames if pause else (1, 3)
         held_from = round(s.on + int(rng.integers(lo, hi + 1)))
         window = (math.floor(s.on), max(math.floor(s.on), math.ceil(s.off) - 1))
-        cands.append(_Cand(held_from, *window, 55 + min(s.dur, 10), values, "rest", i))
+        cands.append(_Cand(held_from, *window, priority=55 + min(s.dur, 10), values=values, kind="rest", seg=i))
     if pause and s.off < shot.end and i + 1 < len(segs):
         lo, hi = style.pause_anticipation_frames
         until = round(s.off - leads[i + 1]) - int(rng.integers(lo, hi + 1))
         if until - held_from >= 2:
             held = {ch: v + BREATH_POSE.get(ch, 0.0) for ch, v in values.items()} if i in shot.breaths else values
-            cands.append(_Cand(until, held_from + 2, until, 50, clip_channels(held), "held", i))
+            cands.append(
+                _Cand(until, held_from + 2, until, priority=50, values=clip_channels(held), kind="held", seg=i)
+            )
     return cands
 
 

@@ -17,7 +17,7 @@ from scipy.ndimage import minimum_filter1d, uniform_filter1d
 
 from a2r.augment import Chain, gain, speech_level
 
-__all__ = ["Booth", "LEVEL_DBFS", "RATES", "draw_booth", "limit", "record", "shot_chain"]
+__all__ = ["Booth", "FLOOR_DBFS", "LEVEL_DBFS", "PEAK_DBFS", "RATES", "draw_booth", "limit", "record", "shot_chain"]
 
 RATES = (16000, 44100, 48000)  # what recorders deliver dialogue at
 LEVEL_DBFS = (-35.0, -10.0)  # a shot's median speech level
@@ -32,6 +32,7 @@ LOW_PASS_HZ = (7000.0, 11000.0)
 FULL_BAND_SHARE = 0.5  # of 48 kHz booths: a studio microphone into a studio recorder, no band to speak of
 COLOUR_DB = (2.0, 6.0)  # boost or cut of each of a microphone's 1-3 peaking filters
 PEAK_DBFS = -1.0  # the limiter's ceiling
+HEADROOM_DB = 20.0  # the line meets the microphone this far down, so no colour boost clips it before the preamp
 LIMITER_S = 0.005  # how fast the limiter takes and gives back gain
 
 
@@ -127,7 +128,7 @@ def record(chain: Chain, samples: np.ndarray, rate: int) -> tuple[np.ndarray, in
         colour=chain.colour,
         rate=chain.rate,
         seed=int(room),
-    ).apply(samples, rate)
+    ).apply(gain(samples, -HEADROOM_DB), rate)
     if chain.level_dbfs is not None:
         # at the delivery rate, so that no resampling after it lifts a peak over the ceiling
         heard = limit(gain(heard, chain.level_dbfs - speech_level(heard, rate)), rate, PEAK_DBFS)

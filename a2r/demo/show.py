@@ -154,8 +154,15 @@ def render_line(
         samples, rate = record(recording_chain(line, member, seed), samples, rate)
     weights = {e: float(e == line.emotion) for e in EMOTIONS}
     n_frames = max(2, math.ceil(spoken.duration_s * character.fps))
-    rng = _line_rng(seed, member, line, ANIMATION)
-    clip = animate(spoken.phones, weights, character, character.fps, member.start_frame, n_frames, rng)
+    clip = animate(
+        spoken.phones,
+        weights,
+        character,
+        fps=character.fps,
+        start_frame=member.start_frame,
+        n_frames=n_frames,
+        rng=_line_rng(seed, member, line, ANIMATION),
+    )
     phones = tuple((p.start, p.end, p.phone) for p in spoken.phones)
     return RenderedLine(samples, rate, phones, clip, spoken.duration_s)
 
@@ -237,10 +244,10 @@ def picture(path: Path, member: CastMember, character: Character, rendered: Rend
         rendered.sample_rate,
         list(rendered.phones),
         rendered.clip,
-        controllers,
-        member.start_frame,
-        path,
-        title,
+        controllers=controllers,
+        start_frame=member.start_frame,
+        path=path,
+        title=title,
     )
 
 

@@ -446,11 +446,10 @@ def join(parts: Sequence[Utterance], gaps_s: Sequence[float], grain: int = 1) ->
         at += gap
         sound = part.samples[start : start + len(samples) - at]
         samples[at : at + len(sound)] += sound
-        shift = (at - start) / rate
-        for p in part.phones:
-            lo, hi = max(p.start, start / rate), min(p.end, end / rate)
+        for p in part.phones:  # in samples, so that each phone ends exactly where the next starts
+            lo, hi = max(round(p.start * rate), start), min(round(p.end * rate), end)
             if hi > lo:
-                phones.append(Phone(lo + shift, hi + shift, p.phone))
+                phones.append(Phone((at + lo - start) / rate, (at + hi - start) / rate, p.phone))
         at += end - start
     silences.append(range(at, len(samples)))
     phones.append(Phone(at / rate, len(samples) / rate, "SIL"))
