@@ -98,18 +98,19 @@ def unseen_voice_shots(data, character: str, size: str, seed: int, voice: str | 
     index = [m.character for m in CAST].index(character)
     member = CAST[index]
     rig = load_registry(REPO / "registry")[character]
-    lines = {line.shot_id: (i, line) for i, line in enumerate(show_lines(size, seed, index))}
+    lines = {line.shot_id: line for line in show_lines(size, seed, index)}
     out = []
     for shot in data.test:
-        line_index, line = lines[shot.name]
-        rendered = render_line(line, member, rig, seed=seed, line_index=line_index, voice=voice)
-        n = rendered.clip.frame_range()[1] - rendered.clip.frame_range()[0] + 1
+        rendered = render_line(lines[shot.name], member, rig, seed, voice=voice)
+        first, last = rendered.clip.frame_range
+        n = round(last - first) + 1
         frames = np.arange(n) + member.start_frame
         values = np.stack([rendered.clip.curves[c].sample(frames) for c in data.controllers], axis=1)
         values = (values - data.ranges[:, 0]) / (data.ranges[:, 1] - data.ranges[:, 0])
         info = AudioInfo(Path(f"<{voice}>"), rendered.sample_rate, 1, len(rendered.samples), rendered.duration_s, "")
         audio = Audio(rendered.samples, rendered.sample_rate, info)
-        out.append((replace(shot, values=values.astype(np.float32), offset_s=0.0, phones=rendered.phones), audio))
+        phones = list(rendered.phones)
+        out.append((replace(shot, values=values.astype(np.float32), offset_s=0.0, phones=phones), audio))
     return out
 
 

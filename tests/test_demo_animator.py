@@ -406,9 +406,11 @@ def _two_phrases(pause_s: float) -> tuple[list[TimedPhone], float, float]:
 def test_the_mouth_settles_into_a_pause_and_holds_it(character: Character) -> None:
     phones, on, off = _two_phrases(1.0)
     mouth = ("jaw_open", "lips_close", "lips_pucker", "lips_wide", "tongue_tip_up")
-    closed = set()
     for seed in range(12):
-        clip, _ = _shot(character, phones, seed=seed, style=AnimatorStyle(pause_breath_share=0.0))
+        share = float(seed % 2)  # a house style holds every pause at rest, or every pause closed
+        clip, _ = _shot(
+            character, phones, seed=seed, style=AnimatorStyle(pause_breath_share=0.0, pause_closed_share=share)
+        )
         # settled 2-3 frames after the sound stops, held until the next phrase's lead and anticipation
         frames = np.arange(math.floor(_frame(character, 1001, on)) + 4, math.ceil(_frame(character, 1001, off)) - 6)
         for channel in mouth:
@@ -416,14 +418,13 @@ def test_the_mouth_settles_into_a_pause_and_holds_it(character: Character) -> No
             assert np.ptp(values) < 1e-6, (seed, channel, values)
         lips = float(_read(character, clip, "lips_close", frames[:1])[0])
         assert lips == pytest.approx(1.0, abs=0.02) or lips < 0.3, lips  # lips together, or at rest
-        closed.add(lips > 0.5)
+        assert (lips > 0.5) == bool(share)
         jaw = clip.curves[rig_map(character).primary("jaw_open").controller]
         # the pause is one span between a key and its hold: same value, flat tangents
         [(settle, hold)] = [
             (a, b) for a, b in zip(jaw.keys, jaw.keys[1:]) if a.time <= frames[0] < frames[-1] <= b.time
         ]
         assert settle.value == hold.value and settle.out_type is Tangent.FLAT and hold.in_type is Tangent.FLAT
-    assert closed == {True, False}  # some pauses are held closed, the others at rest
 
 
 def test_a_breath_opens_a_held_pause_only_a_little(character: Character) -> None:

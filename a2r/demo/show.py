@@ -34,7 +34,7 @@ from a2r.demo.animator import animate, stats
 from a2r.demo.recording import RATES, record, shot_chain
 from a2r.demo.script import Line, plan_lines
 from a2r.demo.speech import SAMPLE_RATE, Utterance, breath, join, synthesize
-from a2r.demo.style import EMOTIONS
+from a2r.demo.style import EMOTIONS, AnimatorStyle
 from a2r.formats import write_curves
 from a2r.phones import PHONES_FORMAT
 from a2r.rig import Character
@@ -63,11 +63,18 @@ class CastMember:
     voices: tuple[str, ...]
     curves_format: str
     start_frame: int
+    style: AnimatorStyle = AnimatorStyle()  # its animator's: one pause pose per character, as a house style
 
 
 CAST = (
     CastMember("mira", voices=("en-us+f1", "en-us+f2", "en-us+f3", "en-us+f4"), curves_format="anim", start_frame=1),
-    CastMember("bolt", voices=("en+m1", "en+m3", "en+m6", "en+m7"), curves_format="ma", start_frame=1001),
+    CastMember(
+        "bolt",
+        voices=("en+m1", "en+m3", "en+m6", "en+m7"),
+        curves_format="ma",
+        start_frame=1001,
+        style=AnimatorStyle(pause_closed_share=1.0),  # bolt presses his lips together between phrases
+    ),
 )
 
 #: espeak voices no character trains on (other variants, both genders, other accents): for benches
@@ -76,8 +83,8 @@ UNSEEN_VOICES = ("en-us+m2", "en-gb-scotland+m4", "en-gb-x-rp+f5", "en-029+steph
 
 # Seconds of dialogue per emotion sequence and number of held-out pick-up lines, per size.
 SIZES: dict[str, tuple[float, int]] = {
-    "small": (13.0, 12),  # about 3,400 frames per character at 24 fps; two pick-ups per emotion
-    "paper": (57.0, 12),  # about 9,800 frames per character at 24 fps, as in the paper
+    "small": (16.0, 12),  # about 3,600 frames per character at 24 fps; two pick-ups per emotion
+    "paper": (60.0, 12),  # about 9,800 frames per character at 24 fps, as in the paper
 }
 
 # A line's length in samples at espeak's rate is a multiple of this, so that it is a whole number of
@@ -162,6 +169,7 @@ def render_line(
         start_frame=member.start_frame,
         n_frames=n_frames,
         rng=_line_rng(seed, member, line, ANIMATION),
+        style=member.style,
     )
     phones = tuple((p.start, p.end, p.phone) for p in spoken.phones)
     return RenderedLine(samples, rate, phones, clip, spoken.duration_s)

@@ -72,8 +72,9 @@ class AnimatorStyle:
     """The mouth reaches its pause pose this many frames (inclusive range) after the sound stops."""
     pause_anticipation_frames: tuple[int, int] = (2, 3)
     """The held pose is let go this many frames (inclusive range) before the next phrase's first key."""
-    pause_closed_share: float = 0.4
-    """Share of pauses held with the lips together (``CLOSED_POSE``) rather than at rest."""
+    pause_closed_share: float = 0.0
+    """Share of pauses held with the lips together (``CLOSED_POSE``) rather than at rest: a house
+    style sets it to 0 or 1, since a net cannot hear which of the two a pause would get."""
     pause_breath_s: float = 0.45
     pause_breath_share: float = 0.15
     """Share of pauses of at least ``pause_breath_s`` whose hold ends a little open (``BREATH_POSE``)."""
