@@ -83,7 +83,7 @@ UNSEEN_VOICES = ("en-us+m2", "en-gb-scotland+m4", "en-gb-x-rp+f5", "en-029+steph
 
 # Seconds of dialogue per emotion sequence and number of held-out pick-up lines, per size.
 SIZES: dict[str, tuple[float, int]] = {
-    "small": (16.0, 12),  # about 3,600 frames per character at 24 fps; two pick-ups per emotion
+    "small": (15.0, 12),  # about 3,600 frames per character at 24 fps; two pick-ups per emotion
     "paper": (60.0, 12),  # about 9,800 frames per character at 24 fps, as in the paper
 }
 
