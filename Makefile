@@ -61,6 +61,7 @@ bench: setup
 	$(BIN)/python bench/demo_show.py
 	$(BIN)/python bench/train.py
 	$(BIN)/python bench/animate.py
+	$(BIN)/python bench/robust.py
 
 clean:
 	rm -rf .a2r .pytest_cache .hypothesis

@@ -326,7 +326,7 @@ def demo_show(
         "data/shots"
     ),
     size: Annotated[
-        str, typer.Option(help="small (about 3,000 frames per character) or paper (about 9,500).")
+        str, typer.Option(help="small (about 3,600 frames per character) or paper (about 9,800).")
     ] = "small",
     seed: Annotated[int, typer.Option(help="The same seed gives byte-identical deliveries.")] = 0,
     root: Annotated[Path, typer.Option(help="Project folder holding registry/ (mira and bolt).")] = Path("."),

@@ -9,7 +9,7 @@ condition it reports each region's held-out ``value_rmse`` (the dense decoder ou
 animator, range-normalised) and its ratio to the clean figure, beside the goal, and for the clean
 lines the speech/pause motion ratio of the model and of the animator.
 
-Run: ``python bench/robust.py [--root PROJECT] [--character mira] [--size small] [--seed 0]``.
+Run: ``python bench/robust.py [--root PROJECT] [--character mira] [--size small] [--seed 0] [--region R]``.
 """
 
 from __future__ import annotations
@@ -162,6 +162,7 @@ def main() -> int:
     parser.add_argument("--character", default="mira")
     parser.add_argument("--size", default="small", help="the demo show's size the project was made with")
     parser.add_argument("--seed", type=int, default=0, help="...and its seed")
+    parser.add_argument("--region", action="append", help="only these regions (repeatable; default: all)")
     args = parser.parse_args()
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="a2r-bench-robust-") as scratch:
@@ -175,7 +176,7 @@ def main() -> int:
         from a2r.rig import load_registry
 
         use_embedded_defaults(root)
-        regions = list(load_registry(root / "registry")[args.character].regions)
+        regions = args.region or list(load_registry(root / "registry")[args.character].regions)
         reports = {r: region_report(root, args.character, r, args.size, args.seed) for r in regions}
     met = all(
         c["ratio"] <= c["goal"]
