@@ -22,6 +22,7 @@ TINY_PARAMS = {
     "cvae": {"latent": 4, "hidden": 32},
     "audionet": {"channels": 16, "gru": 16, "hidden": 32},
     "keynet": {"channels": 16},
+    "augment": {"copies": 1},  # one other recording per line: augmentation runs, at a third of its cost
 }
 
 
@@ -42,7 +43,8 @@ def make_project(root: Path) -> Path:
     shutil.copytree(REPO / "registry", root / "registry")
     write_params(root)
     registry = load_registry(root / "registry")
-    generate_show(root / "data" / "shots", registry, "small", seed=3, seconds_per_emotion=2.5)
+    # two lines for some emotions: with one line each the decoder need not learn what an emotion changes
+    generate_show(root / "data" / "shots", registry, "small", seed=3, seconds_per_emotion=5.0)
     shutil.rmtree(root / "data" / "shots" / "bolt")  # one character is enough here
     run_ingest(root, "mira", record_versions=False)
     return root
