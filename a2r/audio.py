@@ -5,8 +5,10 @@ the character's fps: the audio is resampled to ``hop * fps * mels_per_frame`` Hz
 ``sample_rate``. A shot's features are one array of its frames' windows laid end to end with
 their overlap shared: frame ``i`` of the shot sees columns ``[i * mpf, i * mpf + window)``, the
 window centred on the frame's time. Nets run on whole shots (or chunks) of this array, so the
-STFT runs once per shot, never per window. Spectrograms are cached by the audio's sha256 and the
-settings, as ``.npy`` files read without pickle.
+STFT runs once per shot, never per window. Levels are relative to the line's own speech level, so
+the nets hear the words, not how loud the microphone was set. Spectrograms are cached by the
+audio's sha256, the settings and (training's augmented copies) the recording chain, as ``.npy``
+files read without pickle.
 """
 
 from __future__ import annotations
