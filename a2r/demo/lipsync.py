@@ -25,8 +25,8 @@ mouth track (``jaw``, ``lips`` or ``tongue``) from those shapes, the way a lip-s
   until 3-4 frames before it instead of drifting. Diphthongs (AY, AW, OY, EY, OW) key their
   off-glide.
 - **Pauses.** In a silence of at least ``pause_s`` the mouth settles, a few frames after the sound
-  stops, into a rest pose or (``pause_closed_share`` of pauses) lips together, and holds it with a
-  second key of the same value on flat tangents until the next phrase's anticipation, as an
+  stops, into a rest pose or (``pause_closed_share`` of pauses: 0 or 1 in a house style) lips
+  together, and holds it with a second key of the same value on flat tangents until the next phrase's anticipation, as an
   animator keys a pause: nothing moves in between. A few long pauses end their hold a little open
   (``BREATH_POSE``), the breath before the next phrase.
 - **Tongue.** The tip goes up for T/D/N/L/TH/DH (and CH/JH), out between the teeth for TH/DH,
