@@ -24,11 +24,11 @@ mouth track (``jaw``, ``lips`` or ``tongue``) from those shapes, the way a lip-s
   a hold, then the release into the next shape. A mouth shape far from the next key is held
   until 3-4 frames before it instead of drifting. Diphthongs (AY, AW, OY, EY, OW) key their
   off-glide.
-- **Pauses.** In a silence of at least ``pause_s`` the mouth settles, a few frames after the sound
-  stops, into a rest pose or (``pause_closed_share`` of pauses: 0 or 1 in a house style) lips
-  together, and holds it with a second key of the same value on flat tangents until the next phrase's anticipation, as an
-  animator keys a pause: nothing moves in between. A few long pauses end their hold a little open
-  (``BREATH_POSE``), the breath before the next phrase.
+- **Pauses.** In a silence of at least ``pause_s`` the mouth settles, a few frames after the
+  sound stops, into a rest pose or (``pause_closed_share`` of pauses: 0 or 1 in a house style)
+  lips together, and holds it with a second key of the same value on flat tangents until the
+  next phrase's anticipation, as an animator keys a pause: nothing moves in between. A few long
+  pauses end their hold a little open (``BREATH_POSE``), the breath before the next phrase.
 - **Tongue.** The tip goes up for T/D/N/L/TH/DH (and CH/JH), out between the teeth for TH/DH,
   down for K/G/NG, and back to rest on the next phone that does not need it.
 """
