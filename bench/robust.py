@@ -88,16 +88,14 @@ def dense_errors(model, shots, audio_of) -> list[np.ndarray]:
     return errors
 
 
-def unseen_voice_shots(data, character: str, size: str, seed: int, voice: str | None):
+def unseen_voice_shots(data, rig, size: str, seed: int, voice: str | None):
     """The held-out pick-ups spoken by ``voice`` (None: the character's own), animated by the demo
     animator: (ShotData-like records with the rendered audio, their Audio) pairs."""
     from a2r.audio_io import Audio, AudioInfo
     from a2r.demo.show import CAST, render_line, show_lines
-    from a2r.rig import load_registry
 
-    index = [m.character for m in CAST].index(character)
+    index = [m.character for m in CAST].index(rig.character)
     member = CAST[index]
-    rig = load_registry(REPO / "registry")[character]
     lines = {line.shot_id: line for line in show_lines(size, seed, index)}
     out = []
     for shot in data.test:
@@ -142,11 +140,11 @@ def region_report(root: Path, character: str, region: str, size: str, seed: int)
         value = rmse(dense_errors(model, data.test, lambda s, chain=chain: heard_through(decoded[s.name], chain)))
         goal = goal if region == "mouth" else None
         report["conditions"][name] = {"value_rmse": value, "ratio": value / clean, "goal": goal}
-    own = unseen_voice_shots(data, character, size, seed, None)
+    own = unseen_voice_shots(data, rig, size, seed, None)
     own_rmse = voice_rmse(model, own)
     report["own_voice_rendered_value_rmse"] = own_rmse
     for voice in UNSEEN_VOICES:
-        value = voice_rmse(model, unseen_voice_shots(data, character, size, seed, voice))
+        value = voice_rmse(model, unseen_voice_shots(data, rig, size, seed, voice))
         goal = UNSEEN_GOAL if region in REGIONS_WITH_VOICE_GOAL else None
         report["unseen_voices"][voice] = {"value_rmse": value, "ratio": value / own_rmse, "goal": goal}
     masks = [pause_frames(s.phones, s.n_frames, model.fps) for s in data.test]
