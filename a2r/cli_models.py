@@ -1,4 +1,5 @@
-"""``a2r models``, ``a2r promote``, ``a2r rollback``: the registered models of the characters and their champions."""
+"""``a2r characters``, ``a2r models``, ``a2r promote``, ``a2r rollback``: the characters, their registered
+models and their champions."""
 
 from __future__ import annotations
 
@@ -25,6 +26,40 @@ def _registry(root: Path):
     from a2r import model_registry
 
     return model_registry
+
+
+@app.command()
+def characters(
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for tools (the DCC dialogs read it).")] = False,
+    root: Annotated[Path, typer.Option(help="Project folder (its registry/ is read).")] = Path("."),
+) -> None:
+    """List the registry's characters: fps, emotions (the dialogs' sliders) and regions with their controllers."""
+    from a2r.layout import ProjectPaths
+    from a2r.rig import RegistryError, load_registry
+
+    try:
+        registry = load_registry(ProjectPaths.at(root).registry)
+    except RegistryError as exc:
+        _fail(str(exc))
+    rows = [
+        {
+            "character": name,
+            "fps": character.fps,
+            "emotions": list(character.emotions),
+            "regions": {region: character.region_controllers(region) for region in character.regions},
+        }
+        for name, character in sorted(registry.items())
+    ]
+    if as_json:
+        typer.echo(json.dumps(rows, indent=1))
+        return
+    table = Table(title="characters", title_justify="left", box=box.SIMPLE_HEAD, pad_edge=False)
+    for column in ("character", "fps", "emotions", "regions"):
+        table.add_column(column)
+    for row in rows:
+        regions = ", ".join(f"{r} ({len(c)})" for r, c in row["regions"].items())
+        table.add_row(row["character"], f"{row['fps']:g}", ", ".join(row["emotions"]), regions)
+    console.print(table)
 
 
 @app.command()

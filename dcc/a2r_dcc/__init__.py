@@ -11,7 +11,7 @@ from .delivery import DeliveryError, shot_yaml, write_delivery
 from .keysdoc import Channel, Key, KeysDocument, KeysError
 from .names import MappingError, NameMap, Resolution, load_name_map, resolve
 from .plan import CurveEdit, Plan, make_plan
-from .runner import AnimateRequest, RunError, parse_emotion_keys, run_animate
+from .runner import AnimateRequest, RunError, list_characters, parse_emotion_keys, run_animate
 from .splice import Splice, parse_frames, retake, splice
 
 __version__ = "0.1.0"
@@ -29,6 +29,7 @@ __all__ = [
     "Resolution",
     "RunError",
     "Splice",
+    "list_characters",
     "load_name_map",
     "make_plan",
     "parse_emotion_keys",

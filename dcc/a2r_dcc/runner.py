@@ -9,6 +9,7 @@ cache) from the preferences, else ``$A2R_PROJECT``, else the current folder.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
@@ -98,6 +99,30 @@ def project_folder(configured: str | None = None) -> str:
     return configured or os.environ.get(ENV_PROJECT) or os.getcwd()
 
 
+def _run(command: list[str], timeout_s: float) -> str:
+    """stdout of a successful run; else a :class:`RunError` with the tool's last stderr line."""
+    try:
+        done = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s, check=False)
+    except subprocess.TimeoutExpired:
+        raise RunError(f"a2r {command[1]} took more than {timeout_s:g} s and was stopped") from None
+    except OSError as exc:
+        raise RunError(f"cannot run {command[0]}: {exc.strerror or exc}") from None
+    if done.returncode != 0:
+        lines = [line.strip() for line in done.stderr.splitlines() if line.strip()]
+        raise RunError(lines[-1].removeprefix("error: ") if lines else f"a2r {command[1]}: exit code {done.returncode}")
+    return done.stdout
+
+
+def list_characters(executable: str | None = None, project: str | None = None) -> list[dict]:
+    """The project's characters (``a2r characters --json``): name, fps, emotions, regions and controllers."""
+    text = _run([find_executable(executable), "characters", "--json", "--root", project_folder(project)], 120.0)
+    try:
+        rows = json.loads(text)
+    except ValueError as exc:
+        raise RunError(f"a2r characters printed no JSON: {exc}") from None
+    return rows
+
+
 def run_animate(
     request: AnimateRequest,
     executable: str | None = None,
@@ -106,17 +131,8 @@ def run_animate(
 ) -> KeysDocument:
     """Keys for the request from ``a2r animate``; any failure is a :class:`RunError` of one line."""
     command = [find_executable(executable), *request.arguments(), "--root", project_folder(project)]
+    text = _run(command, timeout_s)
     try:
-        done = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s, check=False)
-    except subprocess.TimeoutExpired:
-        raise RunError(f"a2r animate took more than {timeout_s:g} s and was stopped") from None
-    except OSError as exc:
-        raise RunError(f"cannot run {command[0]}: {exc.strerror or exc}") from None
-    if done.returncode != 0:
-        lines = [line.strip() for line in done.stderr.splitlines() if line.strip()]
-        last = lines[-1] if lines else f"exit code {done.returncode}"
-        raise RunError(last.removeprefix("error: "))
-    try:
-        return loads(done.stdout, "a2r animate")
+        return loads(text, "a2r animate")
     except KeysError as exc:
         raise RunError(str(exc)) from None
