@@ -166,13 +166,16 @@ def sample(channel: Channel, frame: float) -> tuple[float, float, float]:
     return key.value + offset, arriving, leaving
 
 
-def split(channel: Channel, frame: float) -> tuple[Key, float | None, float | None]:
-    """A key at ``frame`` inside a span that leaves the curve as it was, with the neighbours' new handle
-    lengths on a weighted curve (the previous key's out weight, the next key's in weight; else None).
+Side = tuple[float, float]  # a handle as (slope per frame, length in frames)
+
+
+def split(channel: Channel, frame: float) -> tuple[Key, Side | None, Side | None]:
+    """A key at ``frame`` inside a span that leaves the curve as it was, with the neighbours' new handles
+    on a weighted curve (the previous key's out side, the next key's in side; else None).
 
     On an unweighted span the key takes the curve's value and slope: the two Hermite halves are the
     same cubic. On a weighted span de Casteljau's construction splits the Bezier at the frame's
-    parameter. In a step span the key keeps the span's step.
+    parameter, which shortens the neighbours' handles. In a step span the key keeps the step.
     """
     i = _locate(channel, frame)
     left, right = channel.keys[i], channel.keys[i + 1]
@@ -188,19 +191,15 @@ def split(channel: Channel, frame: float) -> tuple[Key, float | None, float | No
     def lerp(a: tuple[float, float], b: tuple[float, float]) -> tuple[float, float]:
         return (a[0] + (b[0] - a[0]) * u, a[1] + (b[1] - a[1]) * u)
 
+    def side(start: tuple[float, float], end: tuple[float, float]) -> Side:
+        # a handle from the key at ``start`` to its control point ``end``, forward in time
+        dx, dy = end[0] - start[0], end[1] - start[1]
+        return (dy / dx if dx > 0 else slope), 3 * abs(dx) or 1e-9
+
     p0, p1, p2, p3 = points
     q0, q1, q2 = lerp(p0, p1), lerp(p1, p2), lerp(p2, p3)
     r0, r1 = lerp(q0, q1), lerp(q1, q2)
     s = lerp(r0, r1)
-    in_len, out_len = 3 * (s[0] - r0[0]), 3 * (r1[0] - s[0])
-    key = Key(
-        frame,
-        s[1],
-        (s[1] - r0[1]) / (s[0] - r0[0]) if in_len > 0 else slope,
-        (r1[1] - s[1]) / (r1[0] - s[0]) if out_len > 0 else slope,
-        "fixed",
-        "fixed",
-        in_weight=in_len if in_len > 0 else None,
-        out_weight=out_len if out_len > 0 else None,
-    )
-    return key, 3 * (q0[0] - p0[0]) or None, 3 * (p3[0] - q2[0]) or None
+    (in_slope, in_len), (out_slope, out_len) = side(r0, s), side(s, r1)
+    key = Key(frame, s[1], in_slope, out_slope, "fixed", "fixed", in_weight=in_len, out_weight=out_len)
+    return key, side(p0, q0), side(q2, p3)

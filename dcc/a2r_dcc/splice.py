@@ -13,7 +13,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, replace
 
-from .evaluate import sample, split
+from .evaluate import Side, sample, split
 from .keysdoc import Channel, Key
 
 # Tangent types whose slope follows from the neighbouring keys (what freezing has to pin down).
@@ -51,7 +51,7 @@ def _frozen(key: Key) -> Key:
     return replace(key, in_type=in_type, out_type=out_type)
 
 
-def _edge(old: Channel, frame: float) -> tuple[Key, float | None, float | None]:
+def _edge(old: Channel, frame: float) -> tuple[Key, Side | None, Side | None]:
     """The old curve's key at ``frame``: its own, or one that splits its span (with the neighbours'
     new handle lengths), or one on its infinity past the keys."""
     for key in old.keys:
@@ -63,18 +63,17 @@ def _edge(old: Channel, frame: float) -> tuple[Key, float | None, float | None]:
     return Key(frame, value, arriving, leaving, "fixed", "fixed"), None, None
 
 
-def _weights_for(keys: list[Key], weighted: bool) -> list[Key]:
-    """On a weighted curve, fixed sides with no weight get their span's length: the handle a third of the
-    way along, which draws the same curve as the unweighted keys they came from."""
-    if not weighted:
-        return keys
-    out = []
-    for i, key in enumerate(keys):
+def _with_weights(keys: list[Key], fill: range) -> list[Key]:
+    """On a weighted curve, the fixed sides of ``keys[fill]`` that have no weight get their span's length: the
+    handle a third of the way along, which draws what the unweighted keys they came from drew."""
+    out = list(keys)
+    for i in fill:
+        key = keys[i]
         before = key.frame - keys[i - 1].frame if i > 0 else None
         after = keys[i + 1].frame - key.frame if i + 1 < len(keys) else None
         in_weight = key.in_weight if key.in_weight is not None else (before or after or 1.0)
         out_weight = key.out_weight if key.out_weight is not None else (after or before or 1.0)
-        out.append(replace(key, in_weight=in_weight, out_weight=out_weight))
+        out[i] = replace(key, in_weight=in_weight, out_weight=out_weight)
     return out
 
 
@@ -93,15 +92,27 @@ def splice(old: Channel | None, new: Channel, first: float, last: float) -> Spli
     if before and all(k.frame != first for k in source.keys):
         # a key was inserted beside it: pin its tangents (and shorten its handle on a weighted curve)
         neighbour = _frozen(before.pop())
-        written.insert(0, replace(neighbour, out_weight=prev_out) if prev_out else neighbour)
+        if prev_out is not None:
+            neighbour = replace(neighbour, out_slope=prev_out[0], out_weight=prev_out[1], out_type="fixed")
+            neighbour = replace(
+                neighbour, tan_locked=neighbour.tan_locked and neighbour.in_slope == neighbour.out_slope
+            )
+        written.insert(0, neighbour)
         low = neighbour.frame
     if after and all(k.frame != last for k in source.keys):
         neighbour = _frozen(after.pop(0))
-        written.append(replace(neighbour, in_weight=next_in) if next_in else neighbour)
+        if next_in is not None:
+            neighbour = replace(neighbour, in_slope=next_in[0], in_weight=next_in[1], in_type="fixed")
+            neighbour = replace(
+                neighbour, tan_locked=neighbour.tan_locked and neighbour.in_slope == neighbour.out_slope
+            )
+        written.append(neighbour)
         high = neighbour.frame
-    written = _weights_for(written, source.weighted)
-    channel = replace(source, keys=tuple(before + written + after))
-    return Splice(channel, (low, high), tuple(written))
+    keys = before + written + after
+    if source.weighted:
+        keys = _with_weights(keys, range(len(before), len(before) + len(written)))
+        written = keys[len(before) : len(before) + len(written)]
+    return Splice(replace(source, keys=tuple(keys)), (low, high), tuple(written))
 
 
 def retake(old: Channel | None, new: Channel, frames: tuple[float, float] | None) -> Splice:
