@@ -1,0 +1,2 @@
++ Audio2Rig 0.1.0 .
+PYTHONPATH+:=.
