@@ -31,7 +31,19 @@ def animate(
     ] = None,
     rate: Annotated[int, typer.Option(help="Keys on ones (1), twos (2), threes (3)...", min=1, max=8)] = 1,
     start_frame: Annotated[float, typer.Option(help="Scene frame of the line's first frame.")] = 1.0,
-    region: Annotated[list[str] | None, typer.Option(help="Only this region (repeatable; default: all).")] = None,
+    region: Annotated[
+        list[str] | None, typer.Option("--region", "--regions", help="Only this region (repeatable; default: all).")
+    ] = None,
+    keep: Annotated[
+        Path | None,
+        typer.Option(
+            help="A retake: the shot's keys as they are (.anim, .ma, .json); only the regions and frames asked for "
+            "are animated again, every other key stays as it was."
+        ),
+    ] = None,
+    frames: Annotated[
+        str | None, typer.Option(help="With --keep: retake only these scene frames, FIRST-LAST (e.g. 1010-1040).")
+    ] = None,
     out: Annotated[list[Path] | None, typer.Option(help="Write the keys: .anim, .ma or .json (repeatable).")] = None,
     output_format: Annotated[
         str, typer.Option("--format", help="json: print the a2r.keys/1 document on stdout, for tools.")
@@ -75,6 +87,9 @@ def animate(
             _fail(f"{path}: unsupported preview {path.suffix or '(none)'}; expected one of {', '.join(PREVIEWS)}")
     if not audio.is_file():
         _fail(f"{audio}: no such file")
+    if frames is not None and keep is None:
+        _fail("--frames retakes part of a shot's keys: give the keys with --keep FILE")
+    kept = _kept(keep, frames)
 
     models = _models(root.resolve(), character, alias, bundles)
     try:
@@ -97,13 +112,19 @@ def animate(
         _fail(f"--{str(first['loc'][0]).replace('_', '-')}: {first['msg']}")
     animation.meta["audio"] = audio.name
     clip = animation.clip()
+    if kept is not None:
+        if kept[0].fps != clip.fps:
+            _fail(f"{keep}: its keys are at {kept[0].fps:g} fps, {character}'s at {clip.fps:g}")
+        clip = _retake(*kept, clip)
     for path in out or []:
         write_curves(clip, path)
     written = [*(out or [])]
     for path in preview or []:
         written.append(_preview(animation, clip, session, audio, path))
     if output_format == "json":
-        typer.echo(json.dumps(animation.document(), indent=1, allow_nan=False))
+        from a2r.formats import keys_json
+
+        typer.echo(json.dumps(keys_json.to_document(clip), indent=1, allow_nan=False))
         return
     console.print(_summary(animation))
     for path in written:
@@ -128,6 +149,44 @@ def _models(root: Path, character: str, alias: str, bundles: Path | None) -> dic
     except ModelRegistryError as exc:
         _fail(str(exc))
     raise AssertionError("unreachable")
+
+
+def _kept(keep: Path | None, frames: str | None):
+    """The shot's current keys and the frame range to retake (None: the whole of each animated curve)."""
+    if keep is None:
+        return None
+    from a2r_dcc.splice import parse_frames
+
+    from a2r.formats import ParseError, read_curves
+
+    try:
+        clip = read_curves(keep)
+    except ParseError as exc:
+        _fail(str(exc))
+    try:
+        return clip, (parse_frames(frames) if frames is not None else None)
+    except ValueError as exc:
+        _fail(f"--frames: {exc}")
+    raise AssertionError("unreachable")
+
+
+def _retake(kept, frames: tuple[float, float] | None, new):
+    """The kept keys with the new ones spliced in: the animated controllers in ``frames`` (or whole), the others
+    as they were. The splice is the DCC core's, so the CLI and the DCC tools retake alike."""
+    from a2r_dcc import keysdoc
+    from a2r_dcc.splice import retake
+
+    from a2r.curves import Clip
+    from a2r.formats import keys_json
+
+    old = keysdoc.parse(keys_json.to_document(kept))
+    fresh = keysdoc.parse(keys_json.to_document(new))
+    for name, channel in fresh.controllers.items():
+        old.controllers[name] = retake(old.controllers.get(name), channel, frames).channel
+    old.emotions, old.emotion_keys = fresh.emotions, fresh.emotion_keys
+    old.meta = {**old.meta, **fresh.meta}
+    spliced = keys_json.from_document(keysdoc.to_dict(old), "retake")
+    return Clip(spliced.fps, spliced.curves, {**kept.meta, **spliced.meta})
 
 
 def _smoothing(specs: list[str], models: dict) -> dict[str, float]:
