@@ -295,3 +295,50 @@ def test_a2r_failures_reach_the_dcc_as_one_line(tmp_path):
     assert str(caught.value).startswith("no registered model of character 'nobody'") and "\n" not in str(caught.value)
     with pytest.raises(RunError, match="not an executable"):
         run_animate(AnimateRequest(character="mira", audio=str(audio)), executable=str(tmp_path / "a2r"))
+
+
+# --- plans and deliveries ---------------------------------------------------------------------
+
+
+def keys_document(**curves: Curve) -> keysdoc.KeysDocument:
+    return keysdoc.parse(keys_json.to_document(Clip(24.0, {n.replace("__", "."): c for n, c in curves.items()})))
+
+
+def test_a_plan_edits_only_the_controllers_it_has_and_reads_old_curves_only_for_a_frame_range():
+    new = Curve(tuple(Key(float(t), float(t % 4)) for t in range(1, 40, 3)))
+    document = keys_document(jaw_ctl__open=new, lips_ctl__press=new, tongue_ctl__out=new)
+    resolution = resolve(document.controllers, ["mira:jaw_ctl", "mira:lips_ctl"])
+    asked: list[str] = []
+
+    def existing(target: str) -> keysdoc.Channel | None:
+        asked.append(target)
+        return to_core(Curve(tuple(Key(float(t), 0.5) for t in range(1, 40, 5)))) if "jaw" in target else None
+
+    whole = a2r_dcc.make_plan(document, resolution, existing)
+    assert not asked and [e.target for e in whole.edits] == ["mira:jaw_ctl.open", "mira:lips_ctl.press"]
+    assert all(e.replace is None for e in whole.edits) and whole.missing == ("tongue_ctl.out",)
+    assert whole.summary().endswith("not in the scene: tongue_ctl.out")
+    part = a2r_dcc.make_plan(document, resolution, existing, frames=(10.0, 20.0))
+    assert asked == ["mira:jaw_ctl.open", "mira:lips_ctl.press"]
+    jaw = part.edits[0]
+    assert jaw.replace == (6.0, 21.0)  # the old keys beside the range are rewritten with pinned tangents
+    assert [k.frame for k in jaw.channel.keys if k.frame < 6 or k.frame > 21] == [1.0, 26.0, 31.0, 36.0]
+
+
+def test_a_delivery_is_written_whole_and_never_over_another(tmp_path):
+    audio = tmp_path / "take.wav"
+    audio.write_bytes(b"RIFF....WAVE")
+    document = keys_document(jaw_ctl__open=Curve((Key(1.0, 0.0), Key(10.0, 1.0))))
+    shot = a2r_dcc.shot_yaml({"happy": 0.7, "surprised": 0.3, "sad": 0.0}, fps=24.0, start_frame=1)
+    assert shot == 'emotion:\n  "happy": 0.7\n  "surprised": 0.3\nfps: 24\nstart_frame: 1\n'
+    folder = a2r_dcc.write_delivery(tmp_path / "shots" / "mira" / "sq010_0040", audio, shot, document)
+    assert sorted(p.name for p in folder.iterdir()) == ["audio.wav", "curves.json", "shot.yaml"]
+    assert (folder / "audio.wav").read_bytes() == audio.read_bytes()
+    assert keysdoc.load(folder / "curves.json") == document
+    assert [p.name for p in folder.parent.iterdir()] == ["sq010_0040"]  # no staging folder left behind
+    with pytest.raises(a2r_dcc.DeliveryError, match="never overwritten"):
+        a2r_dcc.write_delivery(folder, audio, shot, document)
+    with pytest.raises(a2r_dcc.DeliveryError, match="the audio must be"):
+        a2r_dcc.write_delivery(tmp_path / "shots" / "mira" / "x", tmp_path / "take.mp3", shot, document)
+    with pytest.raises(a2r_dcc.DeliveryError, match="every weight is 0"):
+        a2r_dcc.shot_yaml({"happy": 0.0})
