@@ -14,12 +14,13 @@ from pathlib import Path
 from typing import Any
 
 import jsonschema
+from a2r_dcc import keysdoc
 
 from a2r.atomic import write_text_atomic
 from a2r.curves import Clip, Curve, CurveKind, Infinity, Key, Tangent
 from a2r.formats.errors import ParseError, read_text
 
-FORMAT = "a2r.keys/1"
+FORMAT = keysdoc.FORMAT
 _META_KEYS = ("character", "start_frame", "emotions", "emotion_keys")
 
 
@@ -29,44 +30,35 @@ def schema() -> dict[str, Any]:
     return json.loads(resources.files("a2r").joinpath("schemas/keys-1.json").read_text(encoding="utf-8"))
 
 
-def _side(curve: Curve, slope: float, length: float, kind: Tangent) -> tuple[float, float] | None:
-    if kind is not Tangent.FIXED:
-        return None
-    return (length, slope * length) if curve.weighted else (1.0, slope)
-
-
 def curve_to_json(curve: Curve) -> dict[str, Any]:
-    """One controller's entry: settings and keys with resolved slopes."""
+    """One controller's entry: settings and keys with resolved slopes (written by the DCC core, which
+    reads the format in the DCCs, so the two never disagree on it)."""
     in_slope, out_slope, in_len, out_len = curve.tangents()
-    keys = []
-    for i, k in enumerate(curve.keys):
-        entry: dict[str, Any] = {
-            "frame": k.time,
-            "value": k.value,
-            "in_slope": float(in_slope[i]),
-            "out_slope": float(out_slope[i]),
-            "in_type": k.in_type.value,
-            "out_type": k.out_type.value,
-        }
-        if curve.weighted:
-            if k.in_type is Tangent.FIXED:
-                entry["in_weight"] = float(in_len[i])
-            if k.out_type is Tangent.FIXED:
-                entry["out_weight"] = float(out_len[i])
-        if not k.tan_locked:
-            entry["tan_locked"] = False
-        if k.weight_locked:
-            entry["weight_locked"] = True
-        if k.breakdown:
-            entry["breakdown"] = True
-        keys.append(entry)
-    return {
-        "kind": curve.kind.value,
-        "weighted": curve.weighted,
-        "pre_infinity": curve.pre_infinity.value,
-        "post_infinity": curve.post_infinity.value,
-        "keys": keys,
-    }
+    fixed_weight = lambda kind, length: float(length) if curve.weighted and kind is Tangent.FIXED else None  # noqa: E731
+    keys = tuple(
+        keysdoc.Key(
+            frame=k.time,
+            value=k.value,
+            in_slope=float(in_slope[i]),
+            out_slope=float(out_slope[i]),
+            in_type=k.in_type.value,
+            out_type=k.out_type.value,
+            in_weight=fixed_weight(k.in_type, in_len[i]),
+            out_weight=fixed_weight(k.out_type, out_len[i]),
+            tan_locked=k.tan_locked,
+            weight_locked=k.weight_locked,
+            breakdown=k.breakdown,
+        )
+        for i, k in enumerate(curve.keys)
+    )
+    channel = keysdoc.Channel(
+        keys,
+        weighted=curve.weighted,
+        pre_infinity=curve.pre_infinity.value,
+        post_infinity=curve.post_infinity.value,
+        kind=curve.kind.value,
+    )
+    return keysdoc.channel_to_dict(channel)
 
 
 def to_document(

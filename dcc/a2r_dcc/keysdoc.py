@@ -243,6 +243,17 @@ def key_to_dict(key: Key, weighted: bool) -> dict[str, Any]:
     return entry
 
 
+def channel_to_dict(channel: Channel) -> dict[str, Any]:
+    """One controller's entry: its settings and keys."""
+    return {
+        "kind": channel.kind,
+        "weighted": channel.weighted,
+        "pre_infinity": channel.pre_infinity,
+        "post_infinity": channel.post_infinity,
+        "keys": [key_to_dict(k, channel.weighted) for k in channel.keys],
+    }
+
+
 def to_dict(doc: KeysDocument) -> dict[str, Any]:
     """The JSON value of a document, in the order ``a2r`` writes it."""
     out: dict[str, Any] = {"format": FORMAT, "character": doc.character, "fps": doc.fps}
@@ -253,16 +264,7 @@ def to_dict(doc: KeysDocument) -> dict[str, Any]:
         out["emotion_keys"] = doc.emotion_keys
     if doc.meta:
         out["meta"] = dict(doc.meta)
-    out["controllers"] = {
-        name: {
-            "kind": c.kind,
-            "weighted": c.weighted,
-            "pre_infinity": c.pre_infinity,
-            "post_infinity": c.post_infinity,
-            "keys": [key_to_dict(k, c.weighted) for k in c.keys],
-        }
-        for name, c in doc.controllers.items()
-    }
+    out["controllers"] = {name: channel_to_dict(c) for name, c in doc.controllers.items()}
     return out
 
 
