@@ -25,6 +25,13 @@ stages:
       - a2r/tangents.py
       - a2r/versioning.py
       - a2r/yamldoc.py
+      - dcc/a2r_dcc/delivery.py
+      - dcc/a2r_dcc/evaluate.py
+      - dcc/a2r_dcc/keysdoc.py
+      - dcc/a2r_dcc/names.py
+      - dcc/a2r_dcc/plan.py
+      - dcc/a2r_dcc/runner.py
+      - dcc/a2r_dcc/splice.py
       - flows/ingest.py
     params:  # what changes the tables; how many workers or tasks do the work does not
       - ingest.silence_dbfs
