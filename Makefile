@@ -65,3 +65,18 @@ bench: setup
 
 clean:
 	rm -rf .a2r .pytest_cache .hypothesis
+
+# The Blender tests' venv: Blender 5.0 as a Python module (bpy pins numpy < 2, so it cannot share .venv),
+# reinstalled only when dcc/blender/requirements.txt changes. `make test` builds it, so CI runs those tests.
+BLENDER_VENV  = .venv-blender
+BLENDER_STAMP = $(BLENDER_VENV)/.a2r-installed
+
+.PHONY: blender-setup
+blender-setup: $(BLENDER_STAMP)
+
+$(BLENDER_STAMP): dcc/blender/requirements.txt
+	@test -x $(BLENDER_VENV)/bin/python || $(PYTHON) -m venv $(BLENDER_VENV)
+	$(BLENDER_VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r dcc/blender/requirements.txt
+	@touch $(BLENDER_STAMP)
+
+test: blender-setup

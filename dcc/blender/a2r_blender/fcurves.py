@@ -1,0 +1,170 @@
+"""Core channels onto Blender F-curves and back: Bezier keys with FREE handles whose slopes are the keys' slopes.
+
+A span of a Maya-style curve is a cubic with control points a third of each handle away (the span
+itself on an unweighted curve, the weight on a weighted one): exactly a Bezier span whose handles
+sit there, which Blender evaluates as it is. Step spans become CONSTANT interpolation. Blender 4.4
+and newer keep F-curves in an action's layered channelbags (5.0 removed ``Action.fcurves``); 4.2
+and 4.3 keep them on the action itself.
+"""
+
+from __future__ import annotations
+
+import bpy
+from a2r_dcc import Channel, CurveEdit, Key
+from a2r_dcc.evaluate import handle_lengths
+
+# Blender 4.4 brought slotted (layered) actions.
+LAYERED = "layers" in bpy.types.Action.bl_rna.properties
+# How far a handle may sit from a third of its span and still count as unweighted: keyframes are
+# 32-bit floats, whose step near frame 1000 is 6e-5 frames.
+_THIRD_TOLERANCE = 1e-6
+_INTERPOLATIONS = {"BEZIER", "CONSTANT", "LINEAR"}
+
+
+class ApplyError(ValueError):
+    """Keys that this Blender cannot hold, or an F-curve that a2r cannot read; one line."""
+
+
+def _channelbag(owner: bpy.types.ID, create: bool):
+    """The collection holding ``owner``'s F-curves (its action's channelbag for its slot; on 4.2/4.3 the
+    action itself), made on the way when ``create``; None when it has none and ``create`` is false."""
+    anim = owner.animation_data
+    if anim is None:
+        if not create:
+            return None
+        anim = owner.animation_data_create()
+    if anim.action is None:
+        if not create:
+            return None
+        anim.action = bpy.data.actions.new(f"{owner.name}Action")
+    action = anim.action
+    if not LAYERED:
+        return action
+    if anim.action_slot is None:
+        if not create:
+            return None
+        anim.action_slot = action.slots.new(id_type=owner.id_type, name=owner.name)
+    for layer in action.layers:
+        for strip in layer.strips:
+            bag = strip.channelbag(anim.action_slot)
+            if bag is not None:
+                return bag
+    if not create:
+        return None
+    layer = action.layers[0] if len(action.layers) else action.layers.new("Layer")
+    strip = layer.strips[0] if len(layer.strips) else layer.strips.new(type="KEYFRAME")
+    return strip.channelbag(anim.action_slot, ensure=True)
+
+
+def find_fcurve(owner: bpy.types.ID, data_path: str) -> bpy.types.FCurve | None:
+    """The F-curve animating ``data_path`` of ``owner``, or None."""
+    bag = _channelbag(owner, create=False)
+    return bag.fcurves.find(data_path, index=0) if bag is not None else None
+
+
+def ensure_fcurve(owner: bpy.types.ID, data_path: str, group: str) -> bpy.types.FCurve:
+    """The F-curve animating ``data_path`` of ``owner``, made (in the channel group ``group``) if missing."""
+    bag = _channelbag(owner, create=True)
+    fcurve = bag.fcurves.find(data_path, index=0)
+    if fcurve is not None:
+        return fcurve
+    if LAYERED:
+        return bag.fcurves.new(data_path, index=0, group_name=group)
+    return bag.fcurves.new(data_path, index=0, action_group=group)
+
+
+def check_channel(controller: str, channel: Channel) -> None:
+    """Raise :class:`ApplyError` for what an F-curve cannot hold: stepnext spans, cycles, two infinities."""
+    if any(key.out_type == "stepnext" for key in channel.keys[:-1]):
+        raise ApplyError(f"{controller}: a stepnext tangent has no Blender interpolation")
+    if channel.pre_infinity != channel.post_infinity or channel.pre_infinity not in ("constant", "linear"):
+        raise ApplyError(
+            f"{controller}: infinities {channel.pre_infinity}/{channel.post_infinity}: Blender extrapolates"
+            " both ends alike, constant or linear"
+        )
+
+
+def write_edit(fcurve: bpy.types.FCurve, edit: CurveEdit) -> None:
+    """Delete the F-curve's keys in the edit's ``replace`` range (all when None), then set its keys."""
+    points = fcurve.keyframe_points
+    if edit.replace is None:
+        points.clear()
+    else:
+        first, last = edit.replace
+        # by index, from the end: removing a point moves the others, so no reference is kept across a removal
+        for i in reversed(range(len(points))):
+            if first <= points[i].co[0] <= last:
+                points.remove(points[i], fast=True)
+    channel = edit.channel
+    index = {key.frame: i for i, key in enumerate(channel.keys)}
+    start = len(points)
+    points.add(len(edit.keys))
+    for j, key in enumerate(edit.keys):
+        before, after = handle_lengths(channel, index[key.frame])
+        point = points[start + j]
+        point.handle_left_type = point.handle_right_type = "FREE"
+        point.interpolation = "CONSTANT" if key.out_type == "step" else "BEZIER"
+        point.type = "BREAKDOWN" if key.breakdown else "KEYFRAME"
+        point.co = (key.frame, key.value)
+        point.handle_left = (key.frame - before / 3, key.value - key.in_slope * before / 3)
+        point.handle_right = (key.frame + after / 3, key.value + key.out_slope * after / 3)
+    points.sort()  # the new points were appended; sorting leaves every handle where it is
+    fcurve.extrapolation = "LINEAR" if channel.post_infinity == "linear" else "CONSTANT"
+
+
+def _near_third(length: float, span: float, frame: float) -> bool:
+    return abs(length - span / 3) <= _THIRD_TOLERANCE * max(1.0, abs(frame) + span)
+
+
+def channel_from_fcurve(fcurve: bpy.types.FCurve, controller: str) -> Channel:
+    """The F-curve as a core channel: fixed slopes from its handles, weighted unless every handle that
+    shapes a Bezier span sits a third of that span away. Raises :class:`ApplyError` for easings and modifiers."""
+    if any(not modifier.mute for modifier in fcurve.modifiers):
+        raise ApplyError(f"{controller}: its F-curve has modifiers, which a2r keys cannot hold")
+    points = list(fcurve.keyframe_points)
+    rows = []
+    for point in points:
+        if point.interpolation not in _INTERPOLATIONS:
+            raise ApplyError(
+                f"{controller}: the key at frame {point.co[0]:g} eases with {point.interpolation}, which a2r keys"
+                " cannot hold; set it to Bezier, linear or constant"
+            )
+        rows.append((tuple(point.co), tuple(point.handle_left), tuple(point.handle_right), point.interpolation))
+    weighted = False
+    sides = []  # (in length or None, out length or None): None where the handle shapes no Bezier span
+    for i, ((x, _), left, right, interpolation) in enumerate(rows):
+        in_len = x - left[0] if i > 0 and rows[i - 1][3] == "BEZIER" else None
+        out_len = right[0] - x if i + 1 < len(rows) and interpolation == "BEZIER" else None
+        if in_len is not None and not _near_third(in_len, x - rows[i - 1][0][0], x):
+            weighted = True
+        if out_len is not None and not _near_third(out_len, rows[i + 1][0][0] - x, x):
+            weighted = True
+        sides.append((in_len, out_len))
+    keys = []
+    for i, ((x, y), left, right, interpolation) in enumerate(rows):
+        in_slope = (y - left[1]) / (x - left[0]) if x > left[0] else 0.0
+        out_slope = (right[1] - y) / (right[0] - x) if right[0] > x else 0.0
+        in_type = out_type = "fixed"
+        if interpolation == "CONSTANT":
+            out_type = "step"
+        if i > 0 and rows[i - 1][3] == "LINEAR":
+            in_type, in_slope = "linear", (y - rows[i - 1][0][1]) / (x - rows[i - 1][0][0])
+        if interpolation == "LINEAR" and i + 1 < len(rows):
+            out_type, out_slope = "linear", (rows[i + 1][0][1] - y) / (rows[i + 1][0][0] - x)
+        in_len, out_len = sides[i]
+        keys.append(
+            Key(
+                frame=x,
+                value=y,
+                in_slope=in_slope,
+                out_slope=out_slope,
+                in_type=in_type,
+                out_type=out_type,
+                in_weight=3 * in_len if weighted and in_len else None,
+                out_weight=3 * out_len if weighted and out_len else None,
+                tan_locked=in_slope == out_slope,
+                breakdown=points[i].type == "BREAKDOWN",
+            )
+        )
+    infinity = "linear" if fcurve.extrapolation == "LINEAR" else "constant"
+    return Channel(tuple(keys), weighted=weighted, pre_infinity=infinity, post_infinity=infinity)
