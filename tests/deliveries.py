@@ -144,7 +144,7 @@ def dvc_project(root: Path) -> Path:
     write_project(root)
     for name in ("dvc.yaml", "params.yaml"):
         shutil.copy(REPO / name, root / name)
-    for package in ("a2r", "flows"):
+    for package in ("a2r", "flows", "dcc/a2r_dcc"):
         shutil.copytree(REPO / package, root / package, ignore=shutil.ignore_patterns("__pycache__"))
     run("git", "init", "-q", cwd=root)
     run(sys.executable, "-m", "dvc", "init", "-q", cwd=root)
