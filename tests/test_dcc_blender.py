@@ -279,3 +279,68 @@ def test_the_delivered_shot_is_what_a_real_ingest_accepts_with_the_curves_blende
         expected = clip.curves[name].sample(rows.frame.to_numpy(dtype=float))
         assert np.abs(rows.value.to_numpy() - expected).max() < 1e-4 * (controller.max - controller.min), name
     assert set(table.controller) == set(clip.curves) - {MISSING}
+
+
+def hand_made_keys(path: Path) -> Path:
+    """Keys that a2r animate does not make but a keys file may hold: weights, step and linear spans,
+    linear infinities, a breakdown."""
+    from a2r_dcc import Channel, Key, KeysDocument
+    from a2r_dcc.keysdoc import dumps
+
+    weighted = Channel(
+        (
+            Key(1.0, 0.1, 0.0, 0.05, out_weight=2.0),
+            Key(5.0, 0.6, 0.2, 0.1, in_weight=3.5, out_weight=6.0),
+            Key(12.0, 0.3, -0.05, -0.02, in_weight=1.5, out_weight=7.5, breakdown=True),
+            Key(20.0, 0.9, 0.0, 0.0, in_weight=8.0),
+        ),
+        weighted=True,
+    )
+    stepped = Channel(
+        (
+            Key(1.0, 0.2, 0.0, 0.0, "fixed", "step"),
+            Key(6.0, 0.7, 0.1, -0.05, "fixed", "linear"),  # slopes resolved, as in every keys file
+            Key(10.0, 0.5, -0.05, 0.0, "linear", "fixed"),
+            Key(16.0, 0.8, 0.3, 0.3),
+        )
+    )
+    sloped = Channel(
+        (Key(3.0, -0.2, -0.1, 0.05), Key(9.0, 0.4, 0.08, 0.02)), pre_infinity="linear", post_infinity="linear"
+    )
+    channels = {"jaw_ctl.open": weighted, "lips_ctl.pucker": stepped, "brow_L_ctl.raise": sloped}
+    path.write_text(dumps(KeysDocument(fps=24.0, controllers=channels, character="mira")))
+    return path
+
+
+@needs_blender
+def test_weights_steps_linear_spans_and_infinities_key_and_read_back_as_the_engine_evaluates_them(
+    mira, extension, tmp_path
+):
+    keys = hand_made_keys(tmp_path / "keys.json")
+    names = ["jaw_ctl.open", "lips_ctl.pucker", "brow_L_ctl.raise"]
+    steps = [
+        {"do": "install", "zip": str(extension), "executable": "", "project": ""},
+        rig_step(mira),
+        {"do": "apply", "keys": str(keys)},
+        {"do": "save", "path": str(tmp_path / "keys.blend")},
+        {"do": "dump", "controllers": names, "frames": [-3, 24], "step": 0.125},
+        {"do": "read", "character": "mira", "controllers": names, "out": str(tmp_path / "back.json")},
+    ]
+    results = blender(steps, tmp_path, "")
+    assert results[2]["summary"] == "keyed 3 controllers (10 keys)"
+    dump, original, back = results[4], read_curves(keys), read_curves(tmp_path / "back.json")
+    frames = np.array(dump["frames"])
+    stepped = [p["interpolation"] for p in dump["curves"]["lips_ctl.pucker"]["points"]]
+    assert (
+        stepped[:3] == ["CONSTANT", "LINEAR", "BEZIER"]
+        and dump["curves"]["brow_L_ctl.raise"]["extrapolation"] == "LINEAR"
+    )
+    assert back.curves["jaw_ctl.open"].weighted and not back.curves["lips_ctl.pucker"].weighted
+    for name in names:
+        controller = mira.controller(name)
+        blender_values = np.array(dump["curves"][name]["values"])
+        expected = original.curves[name].sample(frames)
+        assert np.abs(blender_values - expected).max() < 1e-4 * (controller.max - controller.min), name
+        assert np.abs(back.curves[name].sample(frames) - expected).max() < 1e-5 * (controller.max - controller.min), (
+            name
+        )

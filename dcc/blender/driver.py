@@ -5,7 +5,8 @@ Run in Blender's Python (the bpy venv, ``.venv-blender``): ``python driver.py ST
 STEPS.json is a list of steps, each ``{"do": NAME, ...}``, run in order: install the extension zip,
 build a rig, set the panel, press its buttons, save and reopen the .blend, dump F-curves. OUT.json
 gets one result per step. The add-on is used as an animator would, through its operators and
-settings; only ``dump`` reads the scene with the add-on's own target lookup.
+settings; ``apply`` and ``read`` call what its buttons call (keying a keys file, reading curves
+back), and ``dump`` reads the scene with the add-on's own target lookup.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ def install(step: dict) -> dict:
 
 def rig(step: dict) -> dict:
     """An armature whose pose bones carry float properties, a face mesh with shape keys, and empties
-    with float properties: ``{"bones": {node: {attr: [min, max]}}, "shape_keys": [...], "objects": {...}}``."""
+    with float properties: ``{"bones": {node: {attr: [min, max] or null}}, "shape_keys": [...], "objects": {...}}``."""
     scene = bpy.context.scene
     scene.render.fps, scene.render.fps_base = step.get("fps", 24), 1.0
     armature = bpy.data.objects.new("mira_rig", bpy.data.armatures.new("mira_rig"))
@@ -41,9 +42,10 @@ def rig(step: dict) -> dict:
         bone.head, bone.tail = (0.0, 0.0, 0.1 * i), (0.0, 0.1, 0.1 * i)
     bpy.ops.object.mode_set(mode="OBJECT")
     for node, attrs in step["bones"].items():
-        for attr, (low, high) in attrs.items():
+        for attr, limits in attrs.items():
             armature.pose.bones[node][attr] = 0.0
-            armature.pose.bones[node].id_properties_ui(attr).update(min=low, max=high)
+            if limits:
+                armature.pose.bones[node].id_properties_ui(attr).update(min=limits[0], max=limits[1])
     face = bpy.data.objects.new("mira_face", bpy.data.meshes.new("mira_face"))
     face.data.from_pydata([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [], [(0, 1, 2)])
     scene.collection.objects.link(face)
@@ -56,6 +58,24 @@ def rig(step: dict) -> dict:
         for attr in attrs:
             empty[attr] = 0.0
     scene.a2r.rig, scene.a2r.face = armature, face
+    return {}
+
+
+def apply(step: dict) -> dict:
+    """Key the rig with a keys file as Animate keys what ``a2r animate`` prints (no a2r run)."""
+    operators = importlib.import_module(f"{EXTENSION}.operators")
+    keysdoc = importlib.import_module("a2r_dcc.keysdoc")  # the core from the extension's wheel
+    frames = tuple(step["frames"]) if step.get("frames") else None
+    return {"summary": operators.apply_document(bpy.context, keysdoc.load(step["keys"]), frames).summary()}
+
+
+def read(step: dict) -> dict:
+    """The controllers' F-curves read back into a keys file ``out``, as Deliver reads them."""
+    operators = importlib.import_module(f"{EXTENSION}.operators")
+    keysdoc = importlib.import_module("a2r_dcc.keysdoc")
+    row = {"character": step["character"], "regions": {"face": step["controllers"]}}
+    with open(step["out"], "w", encoding="utf-8") as out:
+        out.write(keysdoc.dumps(operators.face_curves(bpy.context, row)))
     return {}
 
 
@@ -126,15 +146,24 @@ def dump(step: dict) -> dict:
             "points": [_point(p) for p in fcurve.keyframe_points],
             "values": [fcurve.evaluate(f) for f in frames],
         }
-    strips = scene.sequence_editor.strips_all if scene.sequence_editor else []
-    sounds = [{"file": s.sound.filepath, "frame_start": s.frame_start} for s in strips if s.type == "SOUND"]
+    every = scene_module.strips(scene)[1]
+    sounds = [{"file": s.sound.filepath, "frame_start": s.frame_start} for s in every if s.type == "SOUND"]
     undo = "UNDO" in bpy.types.A2R_OT_animate.bl_options
-    return {"frames": frames, "curves": curves, "sounds": sounds, "undo": undo, "missing": resolution.missing}
+    return {
+        "frames": frames,
+        "curves": curves,
+        "sounds": sounds,
+        "undo": undo,
+        "missing": resolution.missing,
+        "blender": bpy.app.version_string,
+    }
 
 
 STEPS = {
     "install": install,
     "rig": rig,
+    "apply": apply,
+    "read": read,
     "settings": settings,
     "press": press,
     "save": save,

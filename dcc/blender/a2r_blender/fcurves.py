@@ -2,7 +2,8 @@
 
 A span of a Maya-style curve is a cubic with control points a third of each handle away (the span
 itself on an unweighted curve, the weight on a weighted one): exactly a Bezier span whose handles
-sit there, which Blender evaluates as it is. Step spans become CONSTANT interpolation. Blender 4.4
+sit there, which Blender evaluates as it is. Step spans become CONSTANT interpolation, spans linear
+at both ends LINEAR. Blender 4.4
 and newer keep F-curves in an action's layered channelbags (5.0 removed ``Action.fcurves``); 4.2
 and 4.3 keep them on the action itself.
 """
@@ -66,11 +67,11 @@ def ensure_fcurve(owner: bpy.types.ID, data_path: str, group: str) -> bpy.types.
     """The F-curve animating ``data_path`` of ``owner``, made (in the channel group ``group``) if missing."""
     bag = _channelbag(owner, create=True)
     fcurve = bag.fcurves.find(data_path, index=0)
-    if fcurve is not None:
-        return fcurve
-    if LAYERED:
-        return bag.fcurves.new(data_path, index=0, group_name=group)
-    return bag.fcurves.new(data_path, index=0, action_group=group)
+    if fcurve is None:
+        # grouped afterwards: fcurves.new takes a group only on 4.2/4.3 and from 5.0 on, under two names
+        fcurve = bag.fcurves.new(data_path, index=0)
+        fcurve.group = bag.groups.get(group) or bag.groups.new(group)
+    return fcurve
 
 
 def check_channel(controller: str, channel: Channel) -> None:
@@ -82,6 +83,17 @@ def check_channel(controller: str, channel: Channel) -> None:
             f"{controller}: infinities {channel.pre_infinity}/{channel.post_infinity}: Blender extrapolates"
             " both ends alike, constant or linear"
         )
+
+
+def _interpolation(channel: Channel, i: int) -> str:
+    """How the span after key ``i`` runs: a step holds, a span linear at both ends is a line, the rest Bezier."""
+    key = channel.keys[i]
+    if key.out_type == "step":
+        return "CONSTANT"
+    following = channel.keys[i + 1] if i + 1 < len(channel.keys) else None
+    return (
+        "LINEAR" if key.out_type == "linear" and following is not None and following.in_type == "linear" else "BEZIER"
+    )
 
 
 def write_edit(fcurve: bpy.types.FCurve, edit: CurveEdit) -> None:
@@ -100,10 +112,11 @@ def write_edit(fcurve: bpy.types.FCurve, edit: CurveEdit) -> None:
     start = len(points)
     points.add(len(edit.keys))
     for j, key in enumerate(edit.keys):
-        before, after = handle_lengths(channel, index[key.frame])
+        i = index[key.frame]
+        before, after = handle_lengths(channel, i)
         point = points[start + j]
         point.handle_left_type = point.handle_right_type = "FREE"
-        point.interpolation = "CONSTANT" if key.out_type == "step" else "BEZIER"
+        point.interpolation = _interpolation(channel, i)
         point.type = "BREAKDOWN" if key.breakdown else "KEYFRAME"
         point.co = (key.frame, key.value)
         point.handle_left = (key.frame - before / 3, key.value - key.in_slope * before / 3)

@@ -164,7 +164,10 @@ def animate(context: bpy.types.Context) -> tuple[str, str]:
     name_map = _name_map(settings)  # read before the run, so a bad file costs no wait
     document = run_animate(request, prefs.executable or None, bpy.path.abspath(prefs.project) or None)
     plan = apply_document(context, document, frames, name_map)
-    place_sound(scene, request.audio, settings.start_frame)
+    try:
+        place_sound(scene, request.audio, settings.start_frame)
+    except RuntimeError as exc:  # a Blender built without audio (bpy wheels before 4.4): the keys still count
+        return "WARNING", f"{plan.summary()}; no sound strip: {_one_line(exc).removeprefix('Error: ')}"
     return ("WARNING" if plan.missing else "INFO"), plan.summary()
 
 

@@ -75,7 +75,7 @@ def widen_slider(shape_key: bpy.types.ShapeKey, values) -> None:
         shape_key.slider_max = min(high, 10.0)
 
 
-def _strips(scene: bpy.types.Scene):
+def strips(scene: bpy.types.Scene):
     """The sequencer's top-level strips and all of them (4.4 renamed ``sequences`` to ``strips``; 5.0 removed the old)."""
     editor = scene.sequence_editor or scene.sequence_editor_create()
     if hasattr(editor, "strips"):
@@ -91,19 +91,19 @@ def _sound_path(strip) -> str | None:
 
 def place_sound(scene: bpy.types.Scene, audio: str, frame: int) -> bpy.types.Strip:
     """The line's sound strip starting at ``frame``: the scene's strip of that file moved there, else a new one."""
-    strips, every = _strips(scene)
+    top, every = strips(scene)
     wanted = str(Path(audio).resolve())
     for strip in every:
         if _sound_path(strip) == wanted:
             strip.frame_start = frame
             return strip
     channel = 1 + max((s.channel for s in every), default=0)  # above every other strip: nothing to overlap
-    return strips.new_sound(name=Path(audio).stem, filepath=audio, channel=channel, frame_start=frame)
+    return top.new_sound(name=Path(audio).stem, filepath=audio, channel=channel, frame_start=frame)
 
 
 def line_strip(scene: bpy.types.Scene):
     """The shot's sound strip: the only one, else the active strip."""
-    sounds = [s for s in _strips(scene)[1] if _sound_path(s)]
+    sounds = [s for s in strips(scene)[1] if _sound_path(s)]
     if len(sounds) == 1:
         return sounds[0]
     if not sounds:
