@@ -19,9 +19,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from a2r_dcc import keysdoc
 from a2r_dcc.keysdoc import KeysDocument
-from a2r_dcc.maya import apply, scene
+from a2r_dcc.maya import apply, export, scene
 from a2r_dcc.names import MappingError, NameMap, load_name_map
 
 from a2r.curves import Clip, Curve, CurveKind, Infinity, Key, Tangent
@@ -670,6 +671,9 @@ def test_the_lines_sound_is_reused_when_the_scene_has_it_and_moved_to_the_start_
     assert maya.audio[first]["offset"] == 1101.0
     other = apply.key_document(maya, mouth_document(start=1201.0), audio=str(tmp_path / "other.wav")).sound
     assert other != first and maya.audio[other] == {"filename": str(tmp_path / "other.wav"), "offset": 1201.0}
+    flac = apply.key_document(maya, mouth_document(start=1301.0), audio=str(tmp_path / "line.flac"))
+    assert flac.sound is None and len(maya.audio) == 2 and flac.keyed
+    assert maya.named("warning")[-1][0][0] == "Audio2Rig: Maya's timeline plays .wav, .aif, .aiff files, not line.flac"
 
 
 def test_the_timeline_sound_is_the_sliders_else_the_only_one():
@@ -864,7 +868,7 @@ def test_a_bug_is_shown_in_one_line_too_with_its_traceback_in_the_script_editor(
     assert shown == "KeyError: 'missing'" and "Traceback" in capsys.readouterr().err
 
 
-def test_preferences_live_in_option_vars_and_an_empty_one_falls_back_to_the_environment():
+def test_preferences_live_in_option_vars_and_an_empty_field_removes_its_own():
     from a2r_dcc.maya.dialog import preferences, save_preferences
 
     maya = MayaRecorder({})
@@ -953,3 +957,155 @@ def test_the_maya_tool_imports_without_maya_or_anything_installed():
     )
     done = subprocess.run([sys.executable, "-I", "-S", "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
+
+
+# --- deliveries out of the scene -----------------------------------------------------------------------
+
+
+def toy_scene(tmp_path: Path, sound_frame: float = 995.0) -> tuple[MayaRecorder, Path, list[dict]]:
+    """A scene of the toy rig under the ``toy:`` namespace, keyed from 1001 with an animator's mixed tangents
+    (``tests.deliveries.toy_clip``), its line's sound from ``sound_frame``; and a project of the toy rig with
+    its characters as ``a2r characters --json`` lists them."""
+    from a2r_dcc.runner import list_characters
+
+    from tests.deliveries import TOY_RIG, toy_clip, write_audio, write_project
+
+    root = write_project(tmp_path / "show")
+    characters = list_characters(str(Path(sys.executable).parent / "a2r"), str(root))
+    controllers = [c["name"] for c in TOY_RIG["controllers"]]
+    maya = MayaRecorder(rig(controllers, "toy:"))
+    apply.key_document(maya, document_of(toy_clip(48, seed=5, start=1001).curves, start_frame=1001.0))
+    audio = tmp_path / "takes" / "toy_line.wav"
+    audio.parent.mkdir()
+    write_audio(audio, seconds=(1001 - sound_frame + 48) / FPS + 0.1, seed=5)
+    maya.audio["toy_line"] = {"filename": str(audio), "offset": sound_frame}
+    return maya, root, characters
+
+
+@pytest.mark.integration
+def test_an_exported_shot_is_accepted_by_a_real_ingest_as_the_scene_has_it(tmp_path, prefect_harness):
+    import pandas as pd
+    from a2r_dcc.maya.dialog import ExportForm, export_form
+
+    from a2r.layout import ProjectPaths
+    from flows.ingest import ingest
+
+    maya, root, characters = toy_scene(tmp_path)
+    maya.calls.clear()
+    shots = root / "data" / "shots"
+    for fmt in export.CURVES_FORMATS:
+        form = ExportForm(
+            character="toy", shots=str(shots), shot=f"sh_{fmt}", emotion="happy=0.7 sad=0.3", curves_format=fmt
+        )
+        done = export_form(maya, form, characters)
+        assert done.folder == shots / "toy" / f"sh_{fmt}" and done.missing == ()
+        assert sorted(p.name for p in done.folder.iterdir()) == ["audio.wav", f"curves.{fmt}", "shot.yaml"]
+        assert (done.folder / "audio.wav").read_bytes() == Path(maya.audio["toy_line"]["filename"]).read_bytes()
+        spec = yaml.safe_load((done.folder / "shot.yaml").read_text())
+        assert spec == {"emotion": {"happy": 0.7, "sad": 0.3}, "fps": 24, "start_frame": 1001, "audio_offset_s": 0.25}
+    assert maya.touched() == set() and not maya.named("undoInfo")  # an export only reads the scene
+
+    [summary] = ingest(root=str(root), record_versions=False)
+    assert summary.accepted == [f"sh_{fmt}" for fmt in sorted(export.CURVES_FORMATS)] and summary.quarantined == {}
+    paths = ProjectPaths.at(root)
+    frames = pd.read_parquet(paths.frames_table("toy"))
+    shots_table = pd.read_parquet(paths.shots_table("toy")).set_index("shot")
+    for fmt in export.CURVES_FORMATS:
+        assert shots_table.loc[f"sh_{fmt}", "audio_offset_s"] == 0.25
+        assert shots_table.loc[f"sh_{fmt}", "emotion_happy"] == pytest.approx(0.7)
+        for controller in ("jaw_ctl.open", "lips_ctl.pucker", "brow_ctl.raise"):
+            rows = frames[(frames["shot"] == f"sh_{fmt}") & (frames["controller"] == controller)]
+            assert rows["frame"].tolist() == list(range(1001, 1049))
+            scene_values = maya.engine_curve(f"toy:{controller}").sample(rows["frame"].to_numpy(float))
+            np.testing.assert_allclose(rows["value"], scene_values, atol=1e-9, err_msg=f"{fmt} {controller}")
+
+
+def test_an_export_refuses_a_shot_it_cannot_deliver_in_one_line(tmp_path):
+    from a2r_dcc.delivery import DeliveryError
+
+    maya, root, characters = toy_scene(tmp_path, sound_frame=1003.0)
+    [toy] = characters
+    shots = root / "data" / "shots"
+    with pytest.raises(DeliveryError, match=r"the keys start at frame 1001, before the sound \(frame 1003\)"):
+        export.export_shot(maya, toy, shots, "sh010", "happy")
+    maya.audio["toy_line"]["offset"] = 1001.0
+    with pytest.raises(DeliveryError, match="curves format 'fbx'"):
+        export.export_shot(maya, toy, shots, "sh010", "happy", curves_format="fbx")
+    with pytest.raises(DeliveryError, match="the scene runs at 24 fps, toy at 30 fps"):
+        export.export_shot(maya, {**toy, "fps": 30.0}, shots, "sh010", "happy")
+    with pytest.raises(DeliveryError, match="expected a label, or NAME=WEIGHT"):
+        export.parse_emotion("happy=1.5")
+    assert not (shots / "toy" / "sh010").exists()
+    done = export.export_shot(maya, toy, shots, "sh010", "happy")
+    assert yaml.safe_load((done.folder / "shot.yaml").read_text()) == {
+        "emotion": "happy",
+        "fps": 24,
+        "start_frame": 1001,
+    }
+    with pytest.raises(DeliveryError, match="a delivery is there already"):
+        export.export_shot(maya, toy, shots, "sh010", "happy")
+    del maya.nodes["toy:tongue_ctl"]
+    assert export.export_shot(maya, toy, shots, "sh011", "happy").missing == ("tongue_ctl.up",)
+    bare = MayaRecorder(rig(["jaw_ctl.open"], "toy:"))
+    with pytest.raises(scene.SceneError, match="no keys on toy's face controllers in this scene"):
+        export.export_shot(bare, toy, shots, "sh020", "happy")
+
+
+# --- a line animated by a trained model -------------------------------------------------------------
+
+
+@pytest.mark.integration
+def test_a_line_from_a_trained_model_keys_the_rig_as_animated_and_retakes_keep_the_rest(animatable_project, tmp_path):
+    """Real ``a2r animate`` output, run as the dialog runs it (the executable here reads the project's bundles),
+    keyed on a namespaced rig; its ``.ma`` re-read by the engine; then a retake of the mouth over some frames."""
+    from a2r_dcc.maya_ascii import plan_text
+    from a2r_dcc.runner import AnimateRequest, list_characters, run_animate
+
+    root, _ = animatable_project
+    held = [
+        p.parent for p in (root / "data" / "shots" / "mira").glob("*/shot.yaml") if "holdout: true" in p.read_text()
+    ]
+    line = min((p / "audio.wav" for p in held), key=lambda p: p.stat().st_size)
+    executable = tmp_path / "a2r"
+    a2r = Path(sys.executable).parent / "a2r"
+    bundles = root / "models"
+    executable.write_text(
+        f'#!/bin/sh\n[ "$1" = animate ] && exec "{a2r}" "$@" --bundles "{bundles}"\nexec "{a2r}" "$@"\n'
+    )
+    executable.chmod(0o755)
+    [mira] = [c for c in list_characters(str(executable), str(root)) if c["character"] == "mira"]
+    maya = MayaRecorder(rig(export.face_controllers(mira), "mira:"))
+
+    request = AnimateRequest(character="mira", audio=str(line), emotions={"happy": 0.8}, start_frame=1001.0)
+    document = run_animate(request, str(executable), str(root))
+    done = apply.key_document(maya, document, audio=str(line), slider="timeControl1")
+    assert done.missing == () and done.keyed == tuple(f"mira:{c}" for c in document.controllers)
+    assert set(document.controllers) <= set(export.face_controllers(mira))  # the model's (moving) controllers
+    assert maya.audio[done.sound]["offset"] == 1001.0 and maya.slider_sound == done.sound
+    tangents = {(k.in_type, k.out_type, c.weighted) for c in document.controllers.values() for k in c.keys}
+    assert tangents == {("fixed", "fixed", False)}  # what the engine emits
+    want = engine_curves(document)
+    for name, curve in want.items():
+        assert_same_curve(maya.engine_curve(f"mira:{name}"), curve, name)
+    for plug, curve in read_back(plan_text(done.plan), tmp_path / "line.ma").items():
+        assert_same_curve(curve, want[plug.removeprefix("mira:")], plug, tolerance=1e-12)
+
+    before = {plug: keys_of(maya, plug) for plug in maya.curves}
+    old = {plug: maya.engine_curve(plug) for plug in maya.curves}
+    retake = AnimateRequest(**{**request.__dict__, "emotions": {"sad": 1.0}, "regions": ("mouth",)})
+    first, last = 1011.0, 1030.0
+    mouth_keys = run_animate(retake, str(executable), str(root))
+    assert set(mouth_keys.controllers) <= set(mira["regions"]["mouth"])
+    redone = apply.key_document(maya, mouth_keys, frames=(first, last))
+    mouth = {f"mira:{c}" for c in mouth_keys.controllers}
+    assert set(redone.keyed) == mouth
+    t = np.arange(1001.0, max(c.times[-1] for c in old.values()) + 1)
+    for plug in before:
+        if plug not in mouth:
+            assert keys_of(maya, plug) == before[plug], f"{plug}: not in the retake's regions"
+            continue
+        new, was = maya.engine_curve(plug).sample(t), old[plug].sample(t)
+        assert np.max(np.abs(new[(t <= first) | (t >= last)] - was[(t <= first) | (t >= last)])) < 1e-9, plug
+    assert any(np.max(np.abs(maya.engine_curve(p).sample(t) - old[p].sample(t))) > 1e-3 for p in mouth), (
+        "the retake changed nothing inside its frames"
+    )

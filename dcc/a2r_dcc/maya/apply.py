@@ -25,6 +25,7 @@ from ..runner import AnimateRequest, run_animate
 from .scene import SceneError, audio_nodes, curve_reader, resolve_in_scene, same_file, scene_fps
 
 CHUNK_NAME = "Audio2Rig"
+TIMELINE_AUDIO = (".wav", ".aif", ".aiff")  # what Maya's sound node plays
 
 
 @dataclass(frozen=True)
@@ -90,9 +91,13 @@ def write_curve(cmds: Any, edit: CurveEdit, fps: float) -> None:
     cmds.setInfinity(target, preInfinite=channel.pre_infinity, postInfinite=channel.post_infinity)
 
 
-def bring_audio(cmds: Any, audio: str, start_frame: float, slider: str | None = None) -> str:
+def bring_audio(cmds: Any, audio: str, start_frame: float, slider: str | None = None) -> str | None:
     """The line's sound node, starting at ``start_frame`` (the scene's node for that file if it has one),
-    shown on the time slider ``slider`` (``$gPlayBackSlider``; None in a batch session)."""
+    shown on the time slider ``slider`` (``$gPlayBackSlider``; None in a batch session). None, with a
+    warning, for a file Maya's sound node cannot play (a2r reads .flac and .ogg too)."""
+    if Path(audio).suffix.lower() not in TIMELINE_AUDIO:
+        cmds.warning(f"Audio2Rig: Maya's timeline plays {', '.join(TIMELINE_AUDIO)} files, not {Path(audio).name}")
+        return None
     for node, path in audio_nodes(cmds).items():
         if same_file(path, audio):
             cmds.setAttr(f"{node}.offset", start_frame)

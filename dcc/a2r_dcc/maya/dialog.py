@@ -20,7 +20,15 @@ from typing import Any
 from ..delivery import DeliveryError
 from ..keysdoc import KeysError
 from ..names import MappingError, NameMap, load_name_map
-from ..runner import EMOTION_COUNT, AnimateRequest, RunError, list_characters, parse_emotion_keys, project_folder
+from ..runner import (
+    EMOTION_COUNT,
+    ENV_EXECUTABLE,
+    AnimateRequest,
+    RunError,
+    list_characters,
+    parse_emotion_keys,
+    project_folder,
+)
 from ..splice import parse_frames
 from .apply import Applied, animate_line
 from .export import CURVES_FORMATS, Exported, export_shot, parse_emotion
@@ -205,7 +213,7 @@ class _Window:
         c.columnLayout(adjustableColumn=True, rowSpacing=4)
         executable, project = preferences(c)
         c.frameLayout(
-            label="Preferences", collapsable=True, collapse=bool(executable or os.environ.get("A2R_EXECUTABLE"))
+            label="Preferences", collapsable=True, collapse=bool(executable or os.environ.get(ENV_EXECUTABLE))
         )
         self.executable = c.textFieldButtonGrp(
             label="a2r executable", text=executable or "", buttonLabel="...", adjustableColumn=2
