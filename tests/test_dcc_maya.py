@@ -1109,3 +1109,49 @@ def test_a_line_from_a_trained_model_keys_the_rig_as_animated_and_retakes_keep_t
     assert any(np.max(np.abs(maya.engine_curve(p).sample(t) - old[p].sample(t))) > 1e-3 for p in mouth), (
         "the retake changed nothing inside its frames"
     )
+
+
+class WidgetRecorder:
+    """Maya's UI commands, any of them: each call recorded, a widget made is named after its command, and a
+    query answered from ``answers`` (by flag), so a window's code runs through as a click would run it."""
+
+    def __init__(self, answers: dict[str, object]) -> None:
+        self.answers = answers
+        self.calls: list[tuple[str, tuple, dict]] = []
+
+    def __getattr__(self, command: str):
+        def call(*args, **flags):
+            self.calls.append((command, args, flags))
+            if flags.get("query") or flags.get("exists"):
+                flag = next((f for f in flags if f not in ("query", "exists")), "exists")
+                return self.answers.get(flag)
+            return args[0] if args and flags.get("edit") else f"{command}{len(self.calls)}"
+
+        return call
+
+    def eval(self, expression: str) -> str:  # maya.mel
+        return "timeControl1"
+
+
+@pytest.mark.parametrize("window", ["AnimateWindow", "ExportWindow"])
+def test_the_windows_list_the_characters_and_say_what_stops_a_click_in_one_line(tmp_path, monkeypatch, window):
+    from a2r_dcc.maya import dialog
+
+    monkeypatch.setenv("A2R_EXECUTABLE", str(fake_a2r(tmp_path)))
+    ui = WidgetRecorder({"value": "mira", "text": "", "value1": 1001.0, "select": 1, "minTime": 1001.0})
+    shown = getattr(dialog, window)(ui, ui)
+    shown.show()
+    labels = [flags.get("label") for command, _, flags in ui.calls if command == "menuItem"]
+    assert labels == ["mira"]
+    assert [flags["label"] for c, _, flags in ui.calls if c == "text" and flags.get("edit")] == [
+        f"characters in {Path.cwd()}: mira"
+    ]
+    if window == "AnimateWindow":
+        sliders = [flags["label"] for c, _, flags in ui.calls if c == "floatSliderGrp" and flags.get("edit")]
+        assert sliders == CHARACTERS[0]["emotions"]
+        assert [f["label"] for c, _, f in ui.calls if c == "checkBox"] == list(CHARACTERS[0]["regions"])
+    ui.calls.clear()
+    shown.run(shown.animate if window == "AnimateWindow" else shown.deliver)
+    [status] = [flags["label"] for c, _, flags in ui.calls if c == "text" and flags.get("edit")]
+    assert status == ("pick the line's audio file" if window == "AnimateWindow" else "name the shot")
+    assert [c for c, _, _ in ui.calls if c in ("warning", "confirmDialog")] == ["warning", "confirmDialog"]

@@ -261,7 +261,8 @@ class _Window:
         for character in self.characters:
             c.menuItem(label=character["character"], parent=f"{self.character}|OptionMenu")
         self.character_changed()
-        return f"{len(self.characters)} characters in {project_folder(self.runner_settings()[1])}"
+        names = ", ".join(c["character"] for c in self.characters) or "none"
+        return f"characters in {project_folder(self.runner_settings()[1])}: {names}"
 
     def chosen(self) -> dict | None:
         if not self.characters:
