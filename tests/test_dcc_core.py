@@ -342,3 +342,13 @@ def test_a_delivery_is_written_whole_and_never_over_another(tmp_path):
         a2r_dcc.write_delivery(tmp_path / "shots" / "mira" / "x", tmp_path / "take.mp3", shot, document)
     with pytest.raises(a2r_dcc.DeliveryError, match="every weight is 0"):
         a2r_dcc.shot_yaml({"happy": 0.0})
+
+
+def test_a_weighted_fixed_side_with_no_weight_reads_the_same_in_the_engine_and_the_core():
+    keys = [{"frame": f, "value": v, "in_slope": s, "out_slope": s, "in_type": "fixed", "out_type": "fixed"}
+            for f, v, s in ((1, 0.0, 0.5), (7, 1.0, -0.2), (10, 0.3, 0.0))]  # fmt: skip
+    doc = {"format": "a2r.keys/1", "fps": 24, "controllers": {"c.v": {"weighted": True, "keys": keys}}}
+    engine = keys_json.from_document(doc).curves["c.v"]
+    core = keysdoc.parse(doc).controllers["c.v"]
+    frames = np.linspace(0, 11, 89)
+    np.testing.assert_allclose([value_at(core, float(f)) for f in frames], engine.sample(frames), atol=1e-12)

@@ -83,15 +83,20 @@ def to_document(
 
 def _curve_from_json(entry: dict[str, Any]) -> Curve:
     weighted = bool(entry.get("weighted", False))
+    frames = [float(k["frame"]) for k in entry["keys"]]
     keys = []
-    for k in entry["keys"]:
+    for i, k in enumerate(entry["keys"]):
         in_type, out_type = Tangent(k["in_type"]), Tangent(k["out_type"])
+        # A weighted fixed side with no weight gets its span's length, as every other side does (and the
+        # DCC core reads it so): the handle a third of the way along.
+        before = frames[i] - frames[i - 1] if i > 0 else None
+        after = frames[i + 1] - frames[i] if i + 1 < len(frames) else None
         in_vec = out_vec = None
         if in_type is Tangent.FIXED:
-            length = float(k.get("in_weight", 1.0)) if weighted else 1.0
+            length = float(k.get("in_weight", before or after or 1.0)) if weighted else 1.0
             in_vec = (length, float(k["in_slope"]) * length)
         if out_type is Tangent.FIXED:
-            length = float(k.get("out_weight", 1.0)) if weighted else 1.0
+            length = float(k.get("out_weight", after or before or 1.0)) if weighted else 1.0
             out_vec = (length, float(k["out_slope"]) * length)
         keys.append(
             Key(

@@ -108,7 +108,8 @@ def _run(command: list[str], timeout_s: float) -> str:
     except OSError as exc:
         raise RunError(f"cannot run {command[0]}: {exc.strerror or exc}") from None
     if done.returncode != 0:
-        lines = [line.strip() for line in done.stderr.splitlines() if line.strip()]
+        # the last line that says something: a usage error ends in a box's border
+        lines = [line.strip() for line in done.stderr.splitlines() if any(c.isalnum() for c in line)]
         raise RunError(lines[-1].removeprefix("error: ") if lines else f"a2r {command[1]}: exit code {done.returncode}")
     return done.stdout
 
