@@ -83,14 +83,16 @@ def mira():
     return load_character(REPO / "registry" / "mira.yaml")
 
 
-def rig_step(mira) -> dict:
-    """Mira's rig for the driver: pose bones, one shape key, one empty's properties, one controller left out."""
+def rig_step(mira, namespace: str = "") -> dict:
+    """Mira's rig for the driver: pose bones, one shape key, one empty's properties, one controller left out;
+    every node in ``namespace`` (``mira:``) when given."""
     bones, objects = {}, {}
     for controller in mira.controllers:
         node, attr = controller.name.split(".")
         if controller.name not in (MISSING, SHAPE_KEY):
-            (objects if node == OBJECT_NODE else bones).setdefault(node, {})[attr] = [controller.min, controller.max]
-    return {"do": "rig", "bones": bones, "objects": objects, "shape_keys": [SHAPE_KEY]}
+            limits = [controller.min, controller.max]
+            (objects if node == OBJECT_NODE else bones).setdefault(namespace + node, {})[attr] = limits
+    return {"do": "rig", "bones": bones, "objects": objects, "shape_keys": [namespace + SHAPE_KEY]}
 
 
 def blender(steps: list[dict], work: Path, uri: str) -> list[dict]:
@@ -111,12 +113,11 @@ def blender(steps: list[dict], work: Path, uri: str) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def line(animatable_project) -> Path:
-    """The longest held-out pick-up line of the test show."""
+    """The longest held-out pick-up line of the test show, by ingest's table of its shots."""
     root, _ = animatable_project
-    held = [
-        p.parent for p in (root / "data" / "shots" / "mira").glob("*/shot.yaml") if "holdout: true" in p.read_text()
-    ]
-    return max((p / "audio.wav" for p in held), key=lambda p: sf.info(p).duration)
+    shots = pd.read_parquet(ProjectPaths.at(root).shots_table("mira"))
+    longest = shots[shots.holdout].sort_values("audio_seconds").iloc[-1]
+    return root / "data" / "shots" / "mira" / longest.audio_path
 
 
 @pytest.fixture(scope="module")
@@ -150,6 +151,7 @@ def keyed(animatable_project, mira, line, extension, dump_step, tmp_path_factory
         dump_step,
         {"do": "settings", "values": {"shot_name": SHOT, "shots_folder": str(shots)}},
         {"do": "press", "operator": "deliver"},
+        {"do": "draw"},
     ]
     results = blender(steps, work, uri)
     command = [A2R, "animate", line, "--character", "mira", "--start-frame", str(START), "--emotion", "happy=1"]
@@ -208,6 +210,29 @@ def slopes(point: dict) -> tuple[float, float]:
     """A keyframe's (in, out) slopes from its handles."""
     (x, y), (lx, ly), (rx, ry) = point["co"], point["left"], point["right"]
     return (y - ly) / (x - lx), (ry - y) / (rx - x)
+
+
+@needs_blender
+def test_the_panel_draws_the_characters_emotions_regions_and_buttons(keyed, mira):
+    panels = keyed["results"][9]
+    animate, deliver = panels["A2R_PT_animate"], panels["A2R_PT_deliver"]
+    assert animate["category"] == deliver["category"] == "Audio2Rig"
+    drawn = animate["drawn"] + deliver["drawn"]
+    assert all(known for *_, known in drawn), [row for row in drawn if not row[3]]
+    props = [name for kind, name, _, _ in drawn if kind == "prop"]
+    for name in ("character", "audio", "rig", "face", "emotion_keys", "smooth", "rate", "start_frame", "name_map"):
+        assert name in props, name
+    sliders = [
+        text for kind, name, text, _ in drawn if kind == "prop" and name.startswith("emotion_") and text != "Keys"
+    ]
+    assert sliders == list(mira.emotions)  # six sliders labelled by the character's emotions
+    assert [text for kind, name, text, _ in drawn if name == "use"] == list(mira.regions)
+    assert {name for kind, name, *_ in drawn if kind == "operator"} == {
+        "a2r.refresh_characters",
+        "a2r.animate",
+        "a2r.deliver",
+    }
+    assert ["label", keyed["results"][8]["status"], None, True] in drawn  # the last button's one line stays
 
 
 @needs_blender
@@ -318,17 +343,25 @@ def test_weights_steps_linear_spans_and_infinities_key_and_read_back_as_the_engi
 ):
     keys = hand_made_keys(tmp_path / "keys.json")
     names = ["jaw_ctl.open", "lips_ctl.pucker", "brow_L_ctl.raise"]
+    nowhere = tmp_path / "no-a2r"
     steps = [
-        {"do": "install", "zip": str(extension), "executable": "", "project": ""},
-        rig_step(mira),
+        {"do": "install", "zip": str(extension), "executable": str(nowhere), "project": ""},
+        rig_step(mira, namespace="mira:"),  # a rig under a namespace: found with no name map
+        {"do": "press", "operator": "animate"},
         {"do": "apply", "keys": str(keys)},
         {"do": "save", "path": str(tmp_path / "keys.blend")},
         {"do": "dump", "controllers": names, "frames": [-3, 24], "step": 0.125},
         {"do": "read", "character": "mira", "controllers": names, "out": str(tmp_path / "back.json")},
     ]
     results = blender(steps, tmp_path, "")
-    assert results[2]["summary"] == "keyed 3 controllers (10 keys)"
-    dump, original, back = results[4], read_curves(keys), read_curves(tmp_path / "back.json")
+    failed = results[2]
+    assert (
+        failed["result"][0] == "ERROR"
+        and failed["status"] == f"a2r executable {str(nowhere)!r} is not an executable file"
+    )
+    assert results[3]["summary"] == "keyed 3 controllers (10 keys)"
+    dump, original, back = results[5], read_curves(keys), read_curves(tmp_path / "back.json")
+    assert dump["curves"]["jaw_ctl.open"]["data_path"] == 'pose.bones["mira:jaw_ctl"]["open"]'
     frames = np.array(dump["frames"])
     stepped = [p["interpolation"] for p in dump["curves"]["lips_ctl.pucker"]["points"]]
     assert (

@@ -75,7 +75,7 @@ def build_wheel(out: Path) -> Path:
     entries.append(
         (
             f"{info}/WHEEL",
-            b"Wheel-Version: 1.0\nGenerator: audio2rig dcc/blender/build.py\nRoot-Is-Purelib: true\nTag: py3-none-any\n",
+            b"Wheel-Version: 1.0\nGenerator: dcc/blender/build.py\nRoot-Is-Purelib: true\nTag: py3-none-any\n",
         )
     )
     record = "".join(f"{name},{_digest(data)},{len(data)}\n" for name, data in sorted(entries))

@@ -108,6 +108,40 @@ def save(step: dict) -> dict:
     return {}
 
 
+class _Layout:
+    """Stands in for a panel's layout (headless Blender draws no UI): records what the panel draws."""
+
+    def __init__(self, drawn: list) -> None:
+        self.drawn, self.enabled = drawn, True
+
+    def _nested(self, *args, **kwargs) -> _Layout:
+        return self
+
+    row = box = column = _nested
+
+    def prop(self, data, name: str, **kwargs) -> None:
+        known = name in data.bl_rna.properties
+        self.drawn.append(["prop", name, kwargs.get("text"), known])
+
+    def operator(self, idname: str, **kwargs) -> None:
+        group, name = idname.split(".")
+        self.drawn.append(["operator", idname, kwargs.get("text"), hasattr(getattr(bpy.ops, group), name)])
+
+    def label(self, text: str = "", **kwargs) -> None:
+        self.drawn.append(["label", text, None, True])
+
+
+def draw(step: dict) -> dict:
+    """What each of the add-on's panels draws: ``[kind, name, text, known]`` rows."""
+    panels = {}
+    for name in ("A2R_PT_animate", "A2R_PT_deliver"):
+        drawn: list = []
+        cls = getattr(bpy.types, name)
+        cls.draw(type("Panel", (), {"layout": _Layout(drawn)})(), bpy.context)
+        panels[name] = {"label": cls.bl_label, "category": cls.bl_category, "drawn": drawn}
+    return panels
+
+
 def open_file(step: dict) -> dict:
     """Open a saved .blend (the add-on stays installed: it lives in the user folder, not the file)."""
     bpy.ops.wm.open_mainfile(filepath=step["path"])
@@ -168,6 +202,7 @@ STEPS = {
     "press": press,
     "save": save,
     "open": open_file,
+    "draw": draw,
     "dump": dump,
 }
 

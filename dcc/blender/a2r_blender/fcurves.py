@@ -10,6 +10,8 @@ and 4.3 keep them on the action itself.
 
 from __future__ import annotations
 
+import math
+
 import bpy
 from a2r_dcc import Channel, CurveEdit, Key
 from a2r_dcc.evaluate import handle_lengths
@@ -75,25 +77,31 @@ def ensure_fcurve(owner: bpy.types.ID, data_path: str, group: str) -> bpy.types.
 
 
 def check_channel(controller: str, channel: Channel) -> None:
-    """Raise :class:`ApplyError` for what an F-curve cannot hold: stepnext spans, cycles, two infinities."""
-    if any(key.out_type == "stepnext" for key in channel.keys[:-1]):
+    """Raise :class:`ApplyError` for what an F-curve cannot hold: stepnext spans, cycles, two infinities, and a
+    linear extrapolation before a first span that is not Bezier along another slope than Blender would take."""
+    keys = channel.keys
+    if any(key.out_type == "stepnext" for key in keys[:-1]):
         raise ApplyError(f"{controller}: a stepnext tangent has no Blender interpolation")
     if channel.pre_infinity != channel.post_infinity or channel.pre_infinity not in ("constant", "linear"):
         raise ApplyError(
             f"{controller}: infinities {channel.pre_infinity}/{channel.post_infinity}: Blender extrapolates"
             " both ends alike, constant or linear"
         )
+    if channel.pre_infinity == "linear" and len(keys) > 1 and _interpolation(channel, 0) != "BEZIER":
+        along = _slope(keys[0].frame, keys[0].value, keys[1].frame, keys[1].value)
+        if not math.isclose(keys[0].in_slope, along if _interpolation(channel, 0) == "LINEAR" else 0.0, abs_tol=1e-12):
+            raise ApplyError(f"{controller}: Blender extrapolates a first key that is not Bezier along its first span")
 
 
 def _interpolation(channel: Channel, i: int) -> str:
-    """How the span after key ``i`` runs: a step holds, a span linear at both ends is a line, the rest Bezier."""
-    key = channel.keys[i]
+    """How the span after key ``i`` runs: a step holds, a span linear at both ends is a line, the rest Bezier
+    (the last key too: Blender extrapolates past it along its handle only when it is Bezier)."""
+    if i + 1 == len(channel.keys):
+        return "BEZIER"
+    key, following = channel.keys[i], channel.keys[i + 1]
     if key.out_type == "step":
         return "CONSTANT"
-    following = channel.keys[i + 1] if i + 1 < len(channel.keys) else None
-    return (
-        "LINEAR" if key.out_type == "linear" and following is not None and following.in_type == "linear" else "BEZIER"
-    )
+    return "LINEAR" if key.out_type == "linear" and following.in_type == "linear" else "BEZIER"
 
 
 def write_edit(fcurve: bpy.types.FCurve, edit: CurveEdit) -> None:
@@ -129,42 +137,53 @@ def _near_third(length: float, span: float, frame: float) -> bool:
     return abs(length - span / 3) <= _THIRD_TOLERANCE * max(1.0, abs(frame) + span)
 
 
+def _slope(x0: float, y0: float, x1: float, y1: float) -> float:
+    return (y1 - y0) / (x1 - x0) if x1 != x0 else 0.0
+
+
 def channel_from_fcurve(fcurve: bpy.types.FCurve, controller: str) -> Channel:
-    """The F-curve as a core channel: fixed slopes from its handles, weighted unless every handle that
-    shapes a Bezier span sits a third of that span away. Raises :class:`ApplyError` for easings and modifiers."""
+    """The F-curve as a core channel that evaluates as Blender evaluates it: fixed slopes from the handles,
+    weighted unless every handle that shapes a Bezier span sits a third of that span away.
+
+    Raises :class:`ApplyError` for easings and modifiers, which a keys file cannot hold.
+    """
     if any(not modifier.mute for modifier in fcurve.modifiers):
         raise ApplyError(f"{controller}: its F-curve has modifiers, which a2r keys cannot hold")
     points = list(fcurve.keyframe_points)
-    rows = []
     for point in points:
         if point.interpolation not in _INTERPOLATIONS:
             raise ApplyError(
                 f"{controller}: the key at frame {point.co[0]:g} eases with {point.interpolation}, which a2r keys"
                 " cannot hold; set it to Bezier, linear or constant"
             )
-        rows.append((tuple(point.co), tuple(point.handle_left), tuple(point.handle_right), point.interpolation))
+    co = [tuple(p.co) for p in points]
+    left, right = [tuple(p.handle_left) for p in points], [tuple(p.handle_right) for p in points]
+    modes = [p.interpolation for p in points]
+    n = len(points)
+    in_len: list[float | None] = [None] * n  # the handle lengths that shape a Bezier span
+    out_len: list[float | None] = [None] * n
     weighted = False
-    sides = []  # (in length or None, out length or None): None where the handle shapes no Bezier span
-    for i, ((x, _), left, right, interpolation) in enumerate(rows):
-        in_len = x - left[0] if i > 0 and rows[i - 1][3] == "BEZIER" else None
-        out_len = right[0] - x if i + 1 < len(rows) and interpolation == "BEZIER" else None
-        if in_len is not None and not _near_third(in_len, x - rows[i - 1][0][0], x):
-            weighted = True
-        if out_len is not None and not _near_third(out_len, rows[i + 1][0][0] - x, x):
-            weighted = True
-        sides.append((in_len, out_len))
+    for i in range(n - 1):
+        if modes[i] == "BEZIER":
+            span, a, b = co[i + 1][0] - co[i][0], right[i][0] - co[i][0], co[i + 1][0] - left[i + 1][0]
+            scale = span / (a + b) if a + b > span else 1.0  # Blender shortens two overlapping handles alike
+            out_len[i], in_len[i + 1] = a * scale, b * scale
+            weighted |= not (_near_third(out_len[i], span, co[i][0]) and _near_third(in_len[i + 1], span, co[i][0]))
     keys = []
-    for i, ((x, y), left, right, interpolation) in enumerate(rows):
-        in_slope = (y - left[1]) / (x - left[0]) if x > left[0] else 0.0
-        out_slope = (right[1] - y) / (right[0] - x) if right[0] > x else 0.0
-        in_type = out_type = "fixed"
-        if interpolation == "CONSTANT":
-            out_type = "step"
-        if i > 0 and rows[i - 1][3] == "LINEAR":
-            in_type, in_slope = "linear", (y - rows[i - 1][0][1]) / (x - rows[i - 1][0][0])
-        if interpolation == "LINEAR" and i + 1 < len(rows):
-            out_type, out_slope = "linear", (rows[i + 1][0][1] - y) / (rows[i + 1][0][0] - x)
-        in_len, out_len = sides[i]
+    for i, ((x, y), mode) in enumerate(zip(co, modes)):
+        in_slope, out_slope = _slope(*left[i], x, y), _slope(x, y, *right[i])
+        in_type = "linear" if i > 0 and modes[i - 1] == "LINEAR" else "fixed"
+        out_type = {"CONSTANT": "step", "LINEAR": "linear"}.get(mode, "fixed") if i + 1 < n else "fixed"
+        if in_type == "linear":
+            in_slope = _slope(*co[i - 1], x, y)
+        if out_type == "linear":
+            out_slope = _slope(x, y, *co[i + 1])
+        # an end key's own interpolation decides how Blender extrapolates past it: along its handle, its
+        # span's line, or flat
+        if n > 1 and i == 0 and mode != "BEZIER":
+            in_slope = _slope(x, y, *co[1]) if mode == "LINEAR" else 0.0
+        if n > 1 and i == n - 1 and mode != "BEZIER":
+            out_slope = _slope(*co[i - 1], x, y) if mode == "LINEAR" else 0.0
         keys.append(
             Key(
                 frame=x,
@@ -173,8 +192,8 @@ def channel_from_fcurve(fcurve: bpy.types.FCurve, controller: str) -> Channel:
                 out_slope=out_slope,
                 in_type=in_type,
                 out_type=out_type,
-                in_weight=3 * in_len if weighted and in_len else None,
-                out_weight=3 * out_len if weighted and out_len else None,
+                in_weight=3 * in_len[i] if weighted and in_len[i] else None,
+                out_weight=3 * out_len[i] if weighted and out_len[i] else None,
                 tan_locked=in_slope == out_slope,
                 breakdown=points[i].type == "BREAKDOWN",
             )

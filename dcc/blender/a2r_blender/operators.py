@@ -193,7 +193,7 @@ def deliver(context: bpy.types.Context) -> tuple[str, str]:
         raise ApplyError("name the shot to deliver")
     document = face_curves(context, row)
     strip = line_strip(scene)
-    if strip.sound_offset:
+    if getattr(strip, "sound_offset", 0.0):  # 4.2 has none; later versions shift a sound in its strip
         raise ApplyError(f"the sound strip {strip.name!r} has a sound offset: set it to 0, move the strip instead")
     first_key = document.frame_range[0]
     start = math.ceil(max(first_key, strip.frame_start) - 1e-6)  # no frame of the shot without its audio

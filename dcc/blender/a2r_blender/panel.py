@@ -5,14 +5,19 @@ from __future__ import annotations
 import bpy
 
 
-class A2R_PT_animate(bpy.types.Panel):
+class _Sidebar:
+    """Where both panels live: View3D > Sidebar > Audio2Rig."""
+
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Audio2Rig"
+
+
+class A2R_PT_animate(_Sidebar, bpy.types.Panel):
     """A line of dialogue to keys on the rig's controllers."""
 
     bl_idname = "A2R_PT_animate"
     bl_label = "Audio2Rig"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Audio2Rig"
 
     def draw(self, context: bpy.types.Context) -> None:
         settings = context.scene.a2r
@@ -49,14 +54,11 @@ class A2R_PT_animate(bpy.types.Panel):
             layout.label(text=settings.status)
 
 
-class A2R_PT_deliver(bpy.types.Panel):
+class A2R_PT_deliver(_Sidebar, bpy.types.Panel):
     """The shot's face curves and sound strip as a delivery for a2r ingest."""
 
     bl_idname = "A2R_PT_deliver"
     bl_label = "Deliver"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Audio2Rig"
     bl_parent_id = "A2R_PT_animate"
     bl_options = {"DEFAULT_CLOSED"}
 

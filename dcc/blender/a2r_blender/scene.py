@@ -76,7 +76,7 @@ def widen_slider(shape_key: bpy.types.ShapeKey, values) -> None:
 
 
 def strips(scene: bpy.types.Scene):
-    """The sequencer's top-level strips and all of them (4.4 renamed ``sequences`` to ``strips``; 5.0 removed the old)."""
+    """The sequencer's top-level strips and all of them (4.4 renamed ``sequences`` ``strips``; 5.0 dropped the old)."""
     editor = scene.sequence_editor or scene.sequence_editor_create()
     if hasattr(editor, "strips"):
         return editor.strips, editor.strips_all
