@@ -173,6 +173,16 @@ def handle_spans(times: np.ndarray) -> list[tuple[float, float]]:
 
 
 @needs_blender
+def test_blenders_own_extension_validator_passes_the_zip(extension):
+    find = "import bpy, os; print(os.path.join(bpy.utils.system_resource('SCRIPTS'), 'addons_core', 'bl_pkg', 'cli'))"
+    cli = subprocess.run([BLENDER_PYTHON, "-c", find], capture_output=True, text=True, check=True).stdout.split()[-1]
+    done = subprocess.run(
+        [BLENDER_PYTHON, Path(cli) / "blender_ext.py", "validate", extension], capture_output=True, text=True
+    )
+    assert done.returncode == 0 and "Success" in done.stdout, done.stdout + done.stderr
+
+
+@needs_blender
 def test_the_operator_keys_the_rig_as_a2r_animate_does_through_a_saved_blend(keyed, mira, line):
     results, clip = keyed["results"], keyed["clip"]
     dump = results[6]
