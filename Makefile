@@ -22,8 +22,8 @@ $(STAMP): pyproject.toml constraints.txt
 	@touch $(STAMP)
 
 test: setup
-	$(BIN)/ruff format --check a2r flows bench tests
-	$(BIN)/ruff check --select F,E9,I001 a2r flows bench tests
+	$(BIN)/ruff format --check a2r flows bench tests dcc
+	$(BIN)/ruff check --select F,E9,I001 a2r flows bench tests dcc
 	$(BIN)/python -m pytest -q
 
 # The demo on the embedded default: generate the demo show (two characters, real speech,
