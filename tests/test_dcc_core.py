@@ -288,11 +288,10 @@ def test_the_request_is_the_command_line_an_animator_would_type():
 
 def test_a2r_failures_reach_the_dcc_as_one_line(tmp_path):
     executable = str(Path(sys.executable).parent / "a2r")
-    audio = tmp_path / "line.wav"
-    audio.write_bytes(b"")
+    audio = tmp_path / "line.wav"  # not there: the real a2r refuses it before it loads a model
     with pytest.raises(RunError) as caught:
-        run_animate(AnimateRequest(character="nobody", audio=str(audio)), executable=executable, project=str(tmp_path))
-    assert str(caught.value).startswith("no registered model of character 'nobody'") and "\n" not in str(caught.value)
+        run_animate(AnimateRequest(character="mira", audio=str(audio)), executable=executable, project=str(tmp_path))
+    assert str(caught.value) == f"{audio}: no such file"
     with pytest.raises(RunError, match="not an executable"):
         run_animate(AnimateRequest(character="mira", audio=str(audio)), executable=str(tmp_path / "a2r"))
 
