@@ -294,6 +294,8 @@ def train(
         _line(f"{r.region}: metrics/{character}-{r.region}.json, plots {plots}, MLflow run {r.run_id}")
         registered, outcome = r.registered, "champion" if r.registered.champion else "stays challenger"
         _line(f"{r.region}: registered {registered.name} version {registered.version}, {outcome}: {registered.reason}")
+        for line in r.versions.done + r.versions.unversioned:
+            _line(f"{r.region}: {line}")
 
 
 @app.command()

@@ -2,7 +2,8 @@
 
 Per character x region: ``features`` -> (``train-cvae`` -> ``train-audionet``) concurrently with
 ``train-keynet`` -> ``evaluate`` -> ``log`` -> ``register`` (a model version, and the promotion
-gate). The ``train-character`` flow runs it for each region.
+gate) -> ``dvc commit`` of the region's train stage when it ran outside ``dvc repro``. The
+``train-character`` flow runs it for each region.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from a2r.nets.keynet import KeyNet
 from a2r.rig import Character, Region, load_registry
 from a2r.tracking import log_training
 from a2r.training import share_cores, train_audionet, train_cvae, train_keynet
+from a2r.versioning import Recorded, record_training
 
 Net = TypeVar("Net", CVAE, AudioNet, KeyNet)
 
@@ -43,6 +45,7 @@ class RegionResult:
     plots: list[Path]
     bundle: Path
     registered: Registered  # the model version, and whether it became champion (else why not)
+    versions: Recorded  # the DVC stage committed, or why not
 
 
 @task(name="features", cache_policy=NO_CACHE)
@@ -180,6 +183,10 @@ def train_region(root: str, character: str, region: str) -> RegionResult:
             paths, settings, [cvae_result[1], audionet_result[1], keynet_result[1]], metrics, plots, data.table_digest
         )
         registered = register_task(paths, rig, settings, metrics, data, run_id)
+    # In the flow, not a task, as ingest's: so that `dvc status` is clean and `dvc repro` does not train it again.
+    versions = record_training(paths.root, character, region)
+    for line in versions.done:
+        get_run_logger().info(line)
     get_run_logger().info(
         "%s %s: value_rmse %.4f, key_f1 %.3f, MLflow run %s",
         character,
@@ -188,7 +195,16 @@ def train_region(root: str, character: str, region: str) -> RegionResult:
         metrics["key_f1"],
         run_id,
     )
-    return RegionResult(character, region, metrics, run_id, plots, paths.bundle, registered)
+    return RegionResult(
+        character=character,
+        region=region,
+        metrics=metrics,
+        run_id=run_id,
+        plots=plots,
+        bundle=paths.bundle,
+        registered=registered,
+        versions=versions,
+    )
 
 
 @flow(name="train-character", flow_run_name="train {character}")
