@@ -5,7 +5,8 @@ have delivered. The demo show draws a chain per shot to make its deliveries real
 draws chains from :class:`AugmentConfig` so the nets hear each training line through several
 microphones and rooms; ``bench/robust.py`` applies fixed chains to held-out lines. Everything is
 numpy and scipy on mono float32 samples, and a chain with the same generator state gives the
-same samples.
+same samples. ``scipy.signal`` is imported by the filters themselves: it takes a second to import,
+and commands that only read the configs here (``a2r retrain``, ``a2r animate``) should not wait.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
-from scipy import signal
 
 from a2r.audio_io import resample
 
@@ -78,6 +78,8 @@ def hum(n: int, rate: int, level_dbfs: float, mains_hz: float, phase: float = 0.
 
 def band_limit(samples: np.ndarray, rate: int, low_hz: float, high_hz: float) -> np.ndarray:
     """Samples through a microphone's (or a phone line's) band: 4th-order Butterworth, zero phase."""
+    from scipy import signal
+
     nyquist = rate / 2
     low, high = max(low_hz, 1.0), min(high_hz, 0.95 * nyquist)
     if low >= high:
@@ -88,6 +90,8 @@ def band_limit(samples: np.ndarray, rate: int, low_hz: float, high_hz: float) ->
 
 def peaking(samples: np.ndarray, rate: int, centre_hz: float, gain_db: float, q: float) -> np.ndarray:
     """Samples through one peaking equaliser (the Audio EQ Cookbook's biquad): a microphone's colour."""
+    from scipy import signal
+
     if centre_hz >= rate / 2:
         return samples
     a = 10 ** (gain_db / 40)
@@ -101,6 +105,8 @@ def peaking(samples: np.ndarray, rate: int, centre_hz: float, gain_db: float, q:
 def room_response(rate: int, rt60_s: float, rng: np.random.Generator, direct_to_reverb_db: float = 6.0) -> np.ndarray:
     """A small room's impulse response: the direct sound, then diffuse noise decaying by 60 dB in ``rt60_s``,
     darker as it decays (walls absorb the highs first)."""
+    from scipy import signal
+
     n = max(2, round(rate * rt60_s * 1.2))
     t = np.arange(n) / rate
     tail = rng.standard_normal(n) * 10 ** (-3 * t / rt60_s)  # -60 dB at rt60
@@ -117,6 +123,8 @@ def reverb(
     samples: np.ndarray, rate: int, rt60_s: float, rng: np.random.Generator, direct_to_reverb_db: float = 6.0
 ) -> np.ndarray:
     """Samples in a room of reverberation time ``rt60_s``, cut to their own length (the tail past the end is lost)."""
+    from scipy import signal
+
     response = room_response(rate, rt60_s, rng, direct_to_reverb_db)
     return signal.fftconvolve(samples, response)[: len(samples)].astype(np.float32)
 

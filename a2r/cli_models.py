@@ -1,5 +1,5 @@
-"""``a2r characters``, ``a2r models``, ``a2r promote``, ``a2r rollback``: the characters, their registered
-models and their champions."""
+"""``a2r characters``, ``a2r models``, ``a2r promote``, ``a2r rollback``, ``a2r retrain``: the characters,
+their registered models, their champions, and retraining the ones new data or params made stale."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import typer
 from rich import box
 from rich.table import Table
 
-from a2r.cli import _fail, _line, app, console
+from a2r.cli import _fail, _line, _one_line_for, app, console
 
 ROOT_HELP = "Project folder (.a2r/ holds the embedded MLflow; MLFLOW_TRACKING_URI points elsewhere)."
 # The metrics the table shows (`--json` has them all): (key, column, format).
@@ -124,3 +124,54 @@ def rollback(
     except registry.ModelRegistryError as exc:
         _fail(str(exc))
     _line(f"{registry.model_name(character, region)}: version {back} is the champion again (was version {left})")
+
+
+EXIT_FAILED = 1  # a region's retraining failed (the others went on)
+
+
+@app.command()
+def retrain(
+    character: Annotated[
+        list[str] | None, typer.Option(help="Only this character (repeatable; default: every character).")
+    ] = None,
+    force: Annotated[bool, typer.Option(help="Retrain every region, stale or not.")] = False,
+    dry_run: Annotated[bool, typer.Option(help="Say what is stale and why; train nothing.")] = False,
+    root: Annotated[Path, typer.Option(help=ROOT_HELP)] = Path("."),
+) -> None:
+    """Retrain the regions whose tables or training params changed since their champion (or that have none),
+    the regions side by side; each is evaluated, registered and promoted by the gate as `a2r train` does.
+
+    Exit code 1 when a region failed (the others are trained all the same).
+    """
+    from a2r.config import ConfigError
+    from a2r.dataset import DataError
+    from a2r.env import use_embedded_defaults
+    from a2r.experiment import TrainingBusy
+    from a2r.retraining import staleness
+
+    root = root.resolve()
+    use_embedded_defaults(root)
+    try:
+        plan = staleness(root, character, force)
+    except (KeyError, ConfigError) as exc:
+        _fail(str(exc).strip("'\"").splitlines()[0])
+    stale = [s for s in plan if s.stale]
+    if dry_run or not stale:
+        for s in plan:
+            _line(f"{s.character} {s.region}: {'stale' if s.stale else 'kept'}: {s.reason}")
+        if not stale:
+            _line("nothing is stale: every champion was trained on the tables and params there are now")
+        return
+    from flows.retrain import run_retrain
+
+    with _one_line_for(DataError, TrainingBusy):
+        results = run_retrain(root, character, force)
+    table = Table(title="retrain", title_justify="left", box=box.SIMPLE_HEAD, pad_edge=False)
+    for column in ("character", "region", "outcome", "version", "why"):
+        table.add_column(column, justify="right" if column == "version" else "left")
+    for r in results:
+        version = "-" if r.version is None else str(r.version)
+        table.add_row(r.staleness.character, r.staleness.region, r.outcome, version, r.detail)
+    console.print(table)
+    if any(r.outcome == "failed" for r in results):
+        raise typer.Exit(EXIT_FAILED)

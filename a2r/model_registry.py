@@ -386,6 +386,23 @@ def _client_find(mlflow_client, character: str, alias: str) -> list[Found]:
     return found
 
 
+def champions(root: str | Path, character: str) -> dict[str, Found]:
+    """Each region's champion version of a character (regions with none are absent), with its tags.
+
+    Read without MLflow when every region has one (what a retrain with nothing to do needs, fast);
+    else through ``MlflowClient``.
+    """
+    found = find(tracking_uri(root), character, CHAMPION)
+    if found is None:
+        mlflow_client = tracking_client(root)
+        found = []
+        for model in mlflow_client.search_registered_models(f"tags.character = '{_checked(character)}'"):
+            version = _alias(mlflow_client, model.name, CHAMPION)
+            if version is not None and "region" in version.tags:
+                found.append(Found(model.name, int(version.version), dict(version.tags)))
+    return {f.region: f for f in found}
+
+
 def load_character(name: str, alias: str = CHAMPION, root: str | Path = ".") -> dict[str, RegionModel]:
     """Every region's model of a character under ``alias``, by region, verified against the registry's sha256.
 
