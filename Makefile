@@ -62,6 +62,7 @@ bench: setup
 	$(BIN)/python bench/train.py
 	$(BIN)/python bench/animate.py
 	$(BIN)/python bench/robust.py
+	$(BIN)/python bench/retrain.py
 
 clean:
 	rm -rf .a2r .pytest_cache .hypothesis

@@ -46,15 +46,14 @@ UNSEEN_GOAL = 1.2  # every unseen voice, mouth and tongue
 REGIONS_WITH_VOICE_GOAL = ("mouth", "tongue")
 
 
-def build_project(root: Path, character: str, size: str, seed: int) -> None:
-    """The demo's project in ``root``: show, ingest, training of every region (registered)."""
+def build_project(root: Path, character: str, size: str, seed: int, train: bool = True) -> None:
+    """The demo's project in ``root``: show, ingest, and (``train``) every region trained and registered."""
+    shutil.copytree(REPO / "registry", root / "registry")
+    shutil.copy(REPO / "params.yaml", root / "params.yaml")
     a2r = [sys.executable, "-m", "a2r"]
     env = dict(os.environ)
-    for step in (
-        ["demo-show", "--out", "data/shots", "--size", size, "--seed", str(seed)],
-        ["ingest"],
-        ["train", character],
-    ):
+    steps = [["demo-show", "--out", "data/shots", "--size", size, "--seed", str(seed)], ["ingest"]]
+    for step in steps + ([["train", character]] if train else []):
         subprocess.run([*a2r, *step], cwd=root, env=env, check=True, stdout=subprocess.DEVNULL)
 
 
@@ -167,8 +166,6 @@ def main() -> int:
         root = args.root
         if root is None:
             root = Path(scratch)
-            shutil.copytree(REPO / "registry", root / "registry")
-            shutil.copy(REPO / "params.yaml", root / "params.yaml")
             build_project(root, args.character, args.size, args.seed)
         from a2r.env import use_embedded_defaults
         from a2r.rig import load_registry
