@@ -1,13 +1,13 @@
-"""The demo show's lexicon: its vocabulary by part of speech and its sentence templates.
+"""The demo show's lexicon: its vocabulary by part of speech.
 
 The vocabulary is written for lip sync: it leans on bilabials (p, b, m: the lips close), tongue
 consonants (t, d, n, l, th) and long vowels (ee, oo, ah, aw, ay, oh), so every mouth shape a rig
-has to hit turns up often. :mod:`a2r.demo.sentences` fills the templates from it.
+has to hit turns up often. :mod:`a2r.demo.sentences` fills its sentence templates from it.
 """
 
 from __future__ import annotations
 
-__all__ = ["TEMPLATES", "WORDS"]
+__all__ = ["WORDS"]
 
 #: The embedded vocabulary by part of speech. Verbs are (base, past) pairs.
 WORDS: dict[str, tuple] = {
@@ -491,46 +491,3 @@ WORDS: dict[str, tuple] = {
         "Boo",
     ),
 }
-
-#: Sentence templates. ``{slot}`` is filled from :data:`WORDS` (see ``_fill``); ``[...]`` is an
-#: optional part, kept half the time. A capitalised slot is capitalised in the sentence.
-TEMPLATES: tuple[str, ...] = (
-    "{subject} {past} {np}[ {place}][ {time}].",
-    "{name} {past} {np}[ {place}].",
-    "Did {subject} {verb} {np}[ {place}]?",
-    "Where did {subject} {verb} {np}?",
-    "Why would {name} {verb} {np}[ {time}]?",
-    "{interjection}, {defnp} is so {adjective}!",
-    "{interjection}! {name} {past} {np}!",
-    "Please {verb} {np}[ {place}][ {time}].",
-    "{name}, {verb} {np}[ {adverb}]!",
-    "I think we should {verb} {np}[ {time}].",
-    "We {modal} {verb} {np}[ {place}] {time}.",
-    "{Defnp} {ipast}[ {adverb}][ {place}].",
-    "Is {defnp} really {adjective}?",
-    "How did {name} {verb} {np} so {adverb}?",
-    "{name} and {name2} {ipast}[ {place}][ {time}].",
-    "Tell {name} {defnp} is {adjective}[ {time}].",
-    "Maybe {defnp} {modal} {iverb}[ {adverb}].",
-    "{interjection}, {subject} {past} {np} and {past2} {np2}!",
-    "Don't {verb} {np}[ {place}], {name}!",
-    "When {subject} {past} {np}, {subject2} {ipast}[ {adverb}].",
-    "{interjection}, {name}!",
-    "Not {time}, {name}!",
-    "{name}, come here!",
-    "Look at {defnp}!",
-    "Have you seen {defnp}[ {place}]?",
-    "{plural_subject} never {verb} {np}[ {place}].",
-    "It was {anp}, and {subject} {past} it[ {time}].",
-    "Who left {np} {place}?",
-    "Thank you for {defnp}, {name}.",
-    "{name} {past} {object_pronoun} {np}[ {time}].",
-    "{interjection}, I can't believe {name} {past} {defnp}!",
-    "Could you {verb} {defnp} for me[ {time}]?",
-    "{name} {modal} never {verb} {defnp}.",
-    "I told {object_pronoun} {defnp} was {adjective}.",
-    "Are you sure {defnp} is {adjective}?",
-    "Bring me {defnp}[ {place}], {name}.",
-    "What a {adjective} {noun}!",
-    "{subject} {ipast} {adverb} while {name} {past} {np}.",
-)

@@ -1,4 +1,4 @@
-"""Dialogue-like lines for the demo show, from the vocabulary and templates of :mod:`a2r.demo.lexicon`.
+"""Dialogue-like lines for the demo show: sentence templates filled from the vocabulary of :mod:`a2r.demo.lexicon`.
 
 Templates give statements (subject, verb, object), questions, requests and exclamations; optional
 parts (in square brackets) vary the length.
@@ -12,13 +12,56 @@ import re
 
 import numpy as np
 
-from a2r.demo.lexicon import TEMPLATES, WORDS
+from a2r.demo.lexicon import WORDS
 
 __all__ = ["TEMPLATES", "WORDS", "sentences", "vocabulary"]
 
 _SLOT = re.compile(r"\{(\w+)\}")
 _OPTIONAL = re.compile(r"\[([^\[\]]*)\]")
 _VOWEL_START = re.compile(r"^[aeiouAEIOU]")
+
+#: Sentence templates. ``{slot}`` is filled from :data:`WORDS` (see ``_fill``); ``[...]`` is an
+#: optional part, kept half the time. A capitalised slot is capitalised in the sentence.
+TEMPLATES: tuple[str, ...] = (
+    "{subject} {past} {np}[ {place}][ {time}].",
+    "{name} {past} {np}[ {place}].",
+    "Did {subject} {verb} {np}[ {place}]?",
+    "Where did {subject} {verb} {np}?",
+    "Why would {name} {verb} {np}[ {time}]?",
+    "{interjection}, {defnp} is so {adjective}!",
+    "{interjection}! {name} {past} {np}!",
+    "Please {verb} {np}[ {place}][ {time}].",
+    "{name}, {verb} {np}[ {adverb}]!",
+    "I think we should {verb} {np}[ {time}].",
+    "We {modal} {verb} {np}[ {place}] {time}.",
+    "{Defnp} {ipast}[ {adverb}][ {place}].",
+    "Is {defnp} really {adjective}?",
+    "How did {name} {verb} {np} so {adverb}?",
+    "{name} and {name2} {ipast}[ {place}][ {time}].",
+    "Tell {name} {defnp} is {adjective}[ {time}].",
+    "Maybe {defnp} {modal} {iverb}[ {adverb}].",
+    "{interjection}, {subject} {past} {np} and {past2} {np2}!",
+    "Don't {verb} {np}[ {place}], {name}!",
+    "When {subject} {past} {np}, {subject2} {ipast}[ {adverb}].",
+    "{interjection}, {name}!",
+    "Not {time}, {name}!",
+    "{name}, come here!",
+    "Look at {defnp}!",
+    "Have you seen {defnp}[ {place}]?",
+    "{plural_subject} never {verb} {np}[ {place}].",
+    "It was {anp}, and {subject} {past} it[ {time}].",
+    "Who left {np} {place}?",
+    "Thank you for {defnp}, {name}.",
+    "{name} {past} {object_pronoun} {np}[ {time}].",
+    "{interjection}, I can't believe {name} {past} {defnp}!",
+    "Could you {verb} {defnp} for me[ {time}]?",
+    "{name} {modal} never {verb} {defnp}.",
+    "I told {object_pronoun} {defnp} was {adjective}.",
+    "Are you sure {defnp} is {adjective}?",
+    "Bring me {defnp}[ {place}], {name}.",
+    "What a {adjective} {noun}!",
+    "{subject} {ipast} {adverb} while {name} {past} {np}.",
+)
 
 
 def vocabulary() -> frozenset[str]:

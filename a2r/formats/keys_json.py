@@ -34,7 +34,10 @@ def curve_to_json(curve: Curve) -> dict[str, Any]:
     """One controller's entry: settings and keys with resolved slopes (written by the DCC core, which
     reads the format in the DCCs, so the two never disagree on it)."""
     in_slope, out_slope, in_len, out_len = curve.tangents()
-    fixed_weight = lambda kind, length: float(length) if curve.weighted and kind is Tangent.FIXED else None  # noqa: E731
+
+    def fixed_weight(kind: Tangent, length: float) -> float | None:
+        return float(length) if curve.weighted and kind is Tangent.FIXED else None
+
     keys = tuple(
         keysdoc.Key(
             frame=k.time,

@@ -51,6 +51,17 @@ def _frozen(key: Key) -> Key:
     return replace(key, in_type=in_type, out_type=out_type)
 
 
+def _pinned(neighbour: Key, side: str, handle: Side | None) -> Key:
+    """A kept key beside an inserted one: its tangents pinned, and on a weighted curve the side facing the
+    new key given the split's shortened handle."""
+    key = _frozen(neighbour)
+    if handle is None:
+        return key
+    slope, weight = handle
+    key = replace(key, **{f"{side}_slope": slope, f"{side}_weight": weight, f"{side}_type": "fixed"})
+    return replace(key, tan_locked=key.tan_locked and key.in_slope == key.out_slope)
+
+
 def _edge(old: Channel, frame: float) -> tuple[Key, Side | None, Side | None]:
     """The old curve's key at ``frame``: its own, or one that splits its span (with the neighbours'
     new handle lengths), or one on its infinity past the keys."""
@@ -89,25 +100,12 @@ def splice(old: Channel | None, new: Channel, first: float, last: float) -> Spli
     after = [k for k in source.keys if k.frame > last] if source is old else []
     written = [start, *inner, end]
     low, high = first, last
-    if before and all(k.frame != first for k in source.keys):
-        # a key was inserted beside it: pin its tangents (and shorten its handle on a weighted curve)
-        neighbour = _frozen(before.pop())
-        if prev_out is not None:
-            neighbour = replace(neighbour, out_slope=prev_out[0], out_weight=prev_out[1], out_type="fixed")
-            neighbour = replace(
-                neighbour, tan_locked=neighbour.tan_locked and neighbour.in_slope == neighbour.out_slope
-            )
-        written.insert(0, neighbour)
-        low = neighbour.frame
+    if before and all(k.frame != first for k in source.keys):  # a key was inserted beside it
+        written.insert(0, _pinned(before.pop(), "out", prev_out))
+        low = written[0].frame
     if after and all(k.frame != last for k in source.keys):
-        neighbour = _frozen(after.pop(0))
-        if next_in is not None:
-            neighbour = replace(neighbour, in_slope=next_in[0], in_weight=next_in[1], in_type="fixed")
-            neighbour = replace(
-                neighbour, tan_locked=neighbour.tan_locked and neighbour.in_slope == neighbour.out_slope
-            )
-        written.append(neighbour)
-        high = neighbour.frame
+        written.append(_pinned(after.pop(0), "in", next_in))
+        high = written[-1].frame
     keys = before + written + after
     if source.weighted:
         keys = _with_weights(keys, range(len(before), len(before) + len(written)))
